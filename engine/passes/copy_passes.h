@@ -1,0 +1,22 @@
+#pragma once
+// Copy passes: uploads from host-visible staging buffers and readbacks into host-visible
+// buffers that the graph exports (the readback is the sink that keeps its producers alive).
+#include <string>
+
+#include "graph/render_graph.h"
+
+namespace sgb::passes {
+
+// Copies `staging` (host-written, imported with Access::HostWrite) into `target`; returns the
+// target's next version.
+graph::BufferHandle add_upload_pass(graph::Graph& graph, const std::string& name, graph::BufferHandle staging,
+                                    graph::BufferHandle target);
+
+// Copies a whole image into a new host-visible buffer "<name>-buffer", tightly packed rows, and
+// exports it for host reading (GraphExecutor::mapped after execute).
+graph::BufferHandle add_image_readback_pass(graph::Graph& graph, const std::string& name, graph::ImageHandle image);
+
+// Copies a whole buffer into a new host-visible buffer "<name>-buffer" and exports it.
+graph::BufferHandle add_buffer_readback_pass(graph::Graph& graph, const std::string& name, graph::BufferHandle buffer);
+
+}  // namespace sgb::passes

@@ -1,0 +1,135 @@
+#include "scene/manifest.h"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <set>
+
+#include "core/error.h"
+
+namespace sgb {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+constexpr uint64_t kMaxManifestBytes = 1 << 20;
+
+std::string lower_ext(const std::string& path) {
+  std::string e = fs::path(path).extension().string();
+  for (char& c : e) c = char(std::tolower(static_cast<unsigned char>(c)));
+  return e;
+}
+
+struct Reader {
+  const std::string& file;
+
+  [[noreturn]] void fail(const std::string& key, const std::string& what) const {
+    throw InputError(fmt::format("{}: '{}': {}", file, key, what));
+  }
+  void only_keys(const json& obj, const std::string& where, const std::set<std::string>& allowed) const {
+    if (!obj.is_object()) fail(where, fmt::format("expected an object, found {}", obj.type_name()));
+    for (auto it = obj.begin(); it != obj.end(); ++it) {
+      if (!allowed.count(it.key())) {
+        std::string list;
+        for (const auto& k : allowed) list += (list.empty() ? "" : ", ") + k;
+        fail(where.empty() ? it.key() : where + "." + it.key(), fmt::format("unknown key (allowed here: {})", list));
+      }
+    }
+  }
+  double number(const json& v, const std::string& key, double lo, double hi) const {
+    if (!v.is_number()) fail(key, fmt::format("expected a number, found {} ({})", v.type_name(), v.dump()));
+    double d = v.get<double>();
+    if (!std::isfinite(d) || d < lo || d > hi) fail(key, fmt::format("expected a number in [{}, {}], found {}", lo, hi, v.dump()));
+    return d;
+  }
+  uint32_t integer(const json& v, const std::string& key, uint32_t lo, uint32_t hi) const {
+    if (!v.is_number_integer() && !v.is_number_unsigned())
+      fail(key, fmt::format("expected an integer, found {} ({})", v.type_name(), v.dump()));
+    int64_t i = v.get<int64_t>();
+    if (i < lo || i > hi) fail(key, fmt::format("expected an integer in [{}, {}], found {}", lo, hi, i));
+    return uint32_t(i);
+  }
+  glm::vec3 vec3(const json& v, const std::string& key) const {
+    if (!v.is_array() || v.size() != 3) fail(key, fmt::format("expected an array of 3 numbers, found {}", v.dump()));
+    glm::vec3 r;
+    for (int i = 0; i < 3; ++i) r[i] = float(number(v[size_t(i)], fmt::format("{}[{}]", key, i), -1e9, 1e9));
+    return r;
+  }
+  std::string string(const json& v, const std::string& key) const {
+    if (!v.is_string() || v.get<std::string>().empty()) fail(key, fmt::format("expected a non-empty string, found {}", v.dump()));
+    return v.get<std::string>();
+  }
+};
+
+}  // namespace
+
+SceneManifest load_scene(const std::string& path) {
+  SceneManifest m;
+  m.source = path;
+  std::error_code ec;
+  if (!fs::exists(path, ec)) throw InputError(fmt::format("{}: no such file (expected a scene manifest .json or an environment map .hdr/.exr)", path));
+  if (fs::is_directory(path, ec)) throw InputError(fmt::format("{}: is a folder, expected a scene manifest .json or an environment map .hdr/.exr", path));
+
+  const std::string ext = lower_ext(path);
+  if (ext == ".hdr" || ext == ".exr") {
+    m.name = fs::path(path).stem().string();
+    m.environment_path = path;
+    return m;
+  }
+  if (ext != ".json")
+    throw InputError(fmt::format("{}: unsupported scene file type '{}' (expected .json manifest, .hdr or .exr)", path, ext));
+
+  uint64_t size = fs::file_size(path, ec);
+  if (ec || size > kMaxManifestBytes)
+    throw InputError(fmt::format("{}: manifest is {} bytes, more than the {} allowed", path, size, kMaxManifestBytes));
+  std::ifstream in(path);
+  json doc;
+  try {
+    doc = json::parse(in);
+  } catch (const json::parse_error& e) {
+    throw InputError(fmt::format("{}: not valid JSON: {}", path, e.what()));
+  }
+  Reader r{path};
+  r.only_keys(doc, "", {"name", "environment", "camera", "render"});
+  m.name = doc.contains("name") ? r.string(doc["name"], "name") : fs::path(path).stem().string();
+
+  if (!doc.contains("environment")) r.fail("environment", "missing: a manifest must name an environment map");
+  const json& env = doc["environment"];
+  r.only_keys(env, "environment", {"file", "rotation_deg", "intensity"});
+  if (!env.contains("file")) r.fail("environment.file", "missing: the environment map (.hdr or .exr)");
+  fs::path file = r.string(env["file"], "environment.file");
+  if (file.is_relative()) file = fs::path(path).parent_path() / file;
+  if (!fs::exists(file, ec)) r.fail("environment.file", fmt::format("{} does not exist", file.string()));
+  m.environment_path = file.lexically_normal().string();
+  if (env.contains("rotation_deg")) m.env_rotation_deg = float(r.number(env["rotation_deg"], "environment.rotation_deg", -36000, 36000));
+  if (env.contains("intensity")) m.env_intensity = float(r.number(env["intensity"], "environment.intensity", 0, 1e6));
+
+  if (doc.contains("camera")) {
+    const json& cam = doc["camera"];
+    r.only_keys(cam, "camera", {"eye", "target", "up", "yfov_deg"});
+    if (cam.contains("eye")) m.camera.eye = r.vec3(cam["eye"], "camera.eye");
+    if (cam.contains("target")) m.camera.target = r.vec3(cam["target"], "camera.target");
+    if (cam.contains("up")) m.camera.up = r.vec3(cam["up"], "camera.up");
+    if (cam.contains("yfov_deg")) m.camera.yfov_deg = float(r.number(cam["yfov_deg"], "camera.yfov_deg", 0.01, 179.0));
+    try {
+      camera_frame(m.camera);
+    } catch (const InputError& e) {
+      r.fail("camera", e.what());
+    }
+  }
+  if (doc.contains("render")) {
+    const json& ren = doc["render"];
+    r.only_keys(ren, "render", {"width", "height", "exposure_ev"});
+    if (ren.contains("width")) m.width = r.integer(ren["width"], "render.width", 1, kMaxImageSide);
+    if (ren.contains("height")) m.height = r.integer(ren["height"], "render.height", 1, kMaxImageSide);
+    if (ren.contains("exposure_ev")) m.exposure_ev = float(r.number(ren["exposure_ev"], "render.exposure_ev", -64, 64));
+  }
+  return m;
+}
+
+}  // namespace sgb

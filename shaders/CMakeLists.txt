@@ -1,0 +1,8 @@
+# Every compute shader of the project. Shared layouts live in shared/*.h (GLSL and C++),
+# GLSL-only helpers in lib/*.glsl.
+sgb_add_shader_library(sgb_shaders
+  INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}
+  SOURCES
+    env_background.comp
+    tonemap_preview.comp)
+target_link_libraries(sgb_shaders PUBLIC glm::glm)

@@ -1,0 +1,39 @@
+#ifndef SGB_LIB_ENVIRONMENT_GLSL
+#define SGB_LIB_ENVIRONMENT_GLSL
+// Equirectangular lookup, METHOD.md section 5 (same as Mitsuba 3):
+//   u = frac(atan2(d.x, -d.z) / (2 pi)),  v = acos(d.y) / pi,  row 0 = zenith.
+// Texels are RGB floats in a storage buffer (plain loads beat emulated texture units on
+// lavapipe, PLATFORM.md); filtering is bilinear, wrapping in u and clamping in v.
+
+const float SGB_PI = 3.14159265358979323846;
+
+vec2 sgb_equirect_uv(vec3 d) {
+  float u = atan(d.x, -d.z) * (0.5 / SGB_PI);
+  u = u - floor(u);
+  float v = acos(clamp(d.y, -1.0, 1.0)) * (1.0 / SGB_PI);
+  return vec2(u, v);
+}
+
+// `texels` must be a float array with 3 floats per texel, row-major; pass it by macro because
+// GLSL cannot take buffer arrays as function arguments.
+#define SGB_ENV_TEXEL(texels, width, x, y) \
+  vec3(texels[3u * ((y) * (width) + (x))], texels[3u * ((y) * (width) + (x)) + 1u], texels[3u * ((y) * (width) + (x)) + 2u])
+
+#define SGB_ENV_BILINEAR(result, texels, width, height, uv)                       \
+  {                                                                                \
+    vec2 p_ = (uv) * vec2(float(width), float(height)) - 0.5;                      \
+    vec2 f_ = floor(p_);                                                           \
+    vec2 w_ = p_ - f_;                                                             \
+    int x0_ = int(f_.x), y0_ = int(f_.y);                                          \
+    uint xa_ = uint((x0_ % int(width) + int(width)) % int(width));                 \
+    uint xb_ = uint(((x0_ + 1) % int(width) + int(width)) % int(width));           \
+    uint ya_ = uint(clamp(y0_, 0, int(height) - 1));                               \
+    uint yb_ = uint(clamp(y0_ + 1, 0, int(height) - 1));                           \
+    vec3 t00_ = SGB_ENV_TEXEL(texels, width, xa_, ya_);                            \
+    vec3 t10_ = SGB_ENV_TEXEL(texels, width, xb_, ya_);                            \
+    vec3 t01_ = SGB_ENV_TEXEL(texels, width, xa_, yb_);                            \
+    vec3 t11_ = SGB_ENV_TEXEL(texels, width, xb_, yb_);                            \
+    result = mix(mix(t00_, t10_, w_.x), mix(t01_, t11_, w_.x), w_.y);              \
+  }
+
+#endif

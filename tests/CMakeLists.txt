@@ -1,0 +1,30 @@
+# Test labels: unit (no device), gpu (lavapipe or a GPU, validation layer on), golden (images).
+# Each gtest case is its own ctest test (gtest_discover_tests), so failures are named.
+set(SGB_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR})
+set(SGB_SCENES_DIR ${PROJECT_SOURCE_DIR}/scenes)
+
+function(sgb_add_test name label)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main fmt::fmt)
+  target_compile_definitions(${name} PRIVATE
+    SGB_TEST_DATA_DIR="${SGB_TEST_DATA_DIR}"
+    SGB_SCENES_DIR="${SGB_SCENES_DIR}"
+    SGB_TEST_OUTPUT_DIR="${CMAKE_BINARY_DIR}/test-output")
+  gtest_discover_tests(${name} PROPERTIES LABELS ${label} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+sgb_add_test(render_graph_test unit unit/render_graph_test.cpp)
+target_link_libraries(render_graph_test PRIVATE sgb_graph)
+
+sgb_add_test(image_test unit unit/image_test.cpp)
+target_link_libraries(image_test PRIVATE sgb_image OpenImageIO::OpenImageIO)
+
+sgb_add_test(gpu_runtime_test gpu gpu/runtime_test.cpp)
+target_link_libraries(gpu_runtime_test PRIVATE sgb_engine)
+
+sgb_add_test(gpu_frame_test gpu gpu/frame_test.cpp)
+target_link_libraries(gpu_frame_test PRIVATE sgb_engine)
+
+sgb_add_test(golden_test golden golden/golden_test.cpp)
+target_link_libraries(golden_test PRIVATE sgb_engine)
+target_include_directories(golden_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

@@ -1,0 +1,14 @@
+# One executable per user-facing job; all land in build/bin/.
+add_library(sgb_tool_common STATIC tool_common.cpp)
+target_link_libraries(sgb_tool_common PUBLIC sgb_engine CLI11::CLI11 fmt::fmt nlohmann_json::nlohmann_json)
+target_compile_definitions(sgb_tool_common PUBLIC
+  SGB_VERSION="${PROJECT_VERSION}"
+  SGB_DEFAULT_SCENE="${PROJECT_SOURCE_DIR}/scenes/paper.json")
+
+add_executable(sgb_render render.cpp)
+target_link_libraries(sgb_render PRIVATE sgb_tool_common)
+set_target_properties(sgb_render PROPERTIES OUTPUT_NAME render)
+
+add_executable(sgb_time time.cpp)
+target_link_libraries(sgb_time PRIVATE sgb_tool_common)
+set_target_properties(sgb_time PROPERTIES OUTPUT_NAME time)

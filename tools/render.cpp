@@ -1,0 +1,97 @@
+// render: the headless batch renderer. Renders a scene (manifest or environment map) to a
+// float EXR with the settings and per-pass times in its header; prints where it wrote.
+#include <fmt/format.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "core/error.h"
+#include "image/image_io.h"
+#include "image/png_srgb8.h"
+#include "tool_common.h"
+
+namespace fs = std::filesystem;
+using namespace sgb;
+
+int main(int argc, char** argv) {
+  CLI::App app{"sgbounce batch renderer: renders a scene to a float EXR", "render"};
+  std::string scene = SGB_DEFAULT_SCENE;
+  std::string out;
+  std::string preview;
+  std::string dump_graph;
+  uint32_t width = 0, height = 0;
+  float exposure = 0.0f;
+  bool exposure_set = false;
+  bool half = false;
+  tools::DeviceFlags device;
+  app.add_option("--scene,-s,scene", scene, "scene manifest (.json) or environment map (.hdr, .exr)")->capture_default_str();
+  app.add_option("--out,-o,--outfile", out, "output EXR (default: out/<scene name>.exr)");
+  app.add_option("--width,-W", width, "image width in pixels (default: the manifest's)")->check(CLI::Range(1u, kMaxImageSide));
+  app.add_option("--height,-H", height, "image height in pixels (default: the manifest's)")->check(CLI::Range(1u, kMaxImageSide));
+  app.add_option("--preview", preview, "also write a tone-mapped PNG preview to this file");
+  app.add_option_function<float>("--exposure", [&](float v) { exposure = v; exposure_set = true; },
+                                 "preview exposure in EV (default: the manifest's)")
+      ->check(CLI::Range(-64.0f, 64.0f));
+  app.add_flag("--half", half, "store half floats instead of float32 (values above 65504 become Inf)");
+  app.add_option("--dump-graph", dump_graph, "write the compiled render graph (text) to this file");
+  tools::add_device_flags(app, device);
+  app.set_version_flag("--version", SGB_VERSION);
+
+  return tools::run(app, argc, argv, [&]() -> int {
+    tools::LoadedScene loaded = tools::load_scene_and_environment(scene, width, height);
+    const SceneManifest& m = loaded.manifest;
+    if (out.empty()) out = (fs::path("out") / (m.name + ".exr")).string();
+    if (fs::path(out).extension() != ".exr")
+      throw InputError(fmt::format("--out {}: the output must be an .exr file", out));
+    if (!preview.empty() && fs::path(preview).extension() != ".png")
+      throw InputError(fmt::format("--preview {}: the preview must be a .png file", preview));
+    for (const std::string& p : {out, preview, dump_graph})
+      if (!p.empty() && fs::path(p).has_parent_path()) fs::create_directories(fs::path(p).parent_path());
+
+    vk::Context context(tools::context_options(device));
+    FrameRenderer renderer(context);
+    renderer.set_environment(loaded.environment);
+    FrameSettings settings = tools::frame_settings(m);
+    if (exposure_set) settings.exposure_ev = exposure;
+    settings.read_preview = !preview.empty();
+    FrameResult frame = renderer.render(settings);
+
+    nlohmann::json settings_json = {
+        {"scene", m.source},     {"environment", m.environment_path}, {"width", settings.width},
+        {"height", settings.height}, {"env_rotation_deg", settings.env_rotation_deg},
+        {"env_intensity", settings.env_intensity}, {"yfov_deg", m.camera.yfov_deg},
+        {"eye", {m.camera.eye.x, m.camera.eye.y, m.camera.eye.z}},
+        {"target", {m.camera.target.x, m.camera.target.y, m.camera.target.z}}};
+    std::vector<ImageAttribute> meta = {
+        ImageAttribute::string("sgbounce:version", SGB_VERSION),
+        ImageAttribute::string("sgbounce:scene", m.name),
+        ImageAttribute::string("sgbounce:settings", settings_json.dump()),
+        ImageAttribute::string("sgbounce:device", context.device_info().name),
+        ImageAttribute::real("render:gpuTotalMs", frame.report.gpu_total_ms),
+    };
+    for (const graph::PassTiming& t : frame.report.passes) {
+      meta.push_back(ImageAttribute::real("render:passMs:" + t.name, t.gpu_ms));
+      meta.push_back(ImageAttribute::real("render:passCpuMs:" + t.name, t.cpu_ms));
+    }
+    write_exr(out, *frame.radiance, meta, ExrWriteOptions{half, {"R", "G", "B", "A"}});
+    fmt::print("render: wrote {} ({}x{}, scene '{}', {} on {})\n", out, settings.width, settings.height, m.name,
+               fs::path(m.environment_path).filename().string(), context.device_info().name);
+    for (const graph::PassTiming& t : frame.report.passes)
+      fmt::print("  pass {:<22} gpu {:8.3f} ms   cpu {:7.3f} ms\n", t.name, t.gpu_ms, t.cpu_ms);
+    for (const std::string& c : frame.report.culled) fmt::print("  pass {:<22} culled (output not requested)\n", c);
+    if (!preview.empty()) {
+      write_png_srgb8(preview, settings.width, settings.height, *frame.preview_rgba8);
+      fmt::print("render: wrote preview {}\n", preview);
+    }
+    if (!dump_graph.empty()) {
+      std::FILE* f = std::fopen(dump_graph.c_str(), "w");
+      if (!f) throw Error(fmt::format("--dump-graph {}: cannot open for writing", dump_graph));
+      std::fputs(frame.graph_dump.c_str(), f);
+      std::fclose(f);
+      fmt::print("render: wrote graph dump {}\n", dump_graph);
+    }
+    if (context.validation_message_count())
+      throw Error(fmt::format("{} Vulkan validation message(s) (printed above)", context.validation_message_count()));
+    return 0;
+  });
+}

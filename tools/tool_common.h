@@ -1,0 +1,37 @@
+#pragma once
+// What the tools share: device flags, the error-to-exit-code policy, scene loading.
+#include <CLI/CLI.hpp>
+
+#include <functional>
+#include <string>
+
+#include "frame/frame.h"
+#include "scene/manifest.h"
+#include "vk/context.h"
+
+namespace sgb::tools {
+
+struct DeviceFlags {
+  std::string device = "auto";  // auto|gpu|cpu|<name substring>
+  bool validation = false;
+};
+
+// Adds --device and --validation.
+void add_device_flags(CLI::App& app, DeviceFlags& flags);
+vk::ContextOptions context_options(const DeviceFlags& flags);
+
+// Parses, then runs `body`. Exit codes: 0 success; 2 bad flags or values (message and usage on
+// stderr) or bad input files; 1 any other failure (message on stderr). Library errors are printed
+// here and only here.
+int run(CLI::App& app, int argc, char** argv, const std::function<int()>& body);
+
+// Loads the scene and its environment map, applying --width/--height overrides (0 = manifest).
+struct LoadedScene {
+  SceneManifest manifest;
+  EnvironmentMap environment;
+};
+LoadedScene load_scene_and_environment(const std::string& scene_path, uint32_t width, uint32_t height);
+
+FrameSettings frame_settings(const SceneManifest& m);
+
+}  // namespace sgb::tools
