@@ -28,3 +28,10 @@ target_link_libraries(gpu_frame_test PRIVATE sgb_engine)
 sgb_add_test(golden_test golden golden/golden_test.cpp)
 target_link_libraries(golden_test PRIVATE sgb_engine)
 target_include_directories(golden_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+
+sgb_add_test(tools_test tools tools/tools_test.cpp)
+target_link_libraries(tools_test PRIVATE sgb_image nlohmann_json::nlohmann_json)
+target_compile_definitions(tools_test PRIVATE
+  SGB_RENDER_EXE="$<TARGET_FILE:sgb_render>"
+  SGB_TIME_EXE="$<TARGET_FILE:sgb_time>")
+add_dependencies(tools_test sgb_render sgb_time)

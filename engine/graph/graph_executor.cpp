@@ -59,6 +59,20 @@ VkImageUsageFlags image_usage(Access a) {
   return u ? u : VkImageUsageFlags(VK_IMAGE_USAGE_STORAGE_BIT);
 }
 
+VkImageLayout to_vk_layout(ImageLayout l) {
+  switch (l) {
+    case ImageLayout::Undefined:
+      return VK_IMAGE_LAYOUT_UNDEFINED;
+    case ImageLayout::General:
+      return VK_IMAGE_LAYOUT_GENERAL;
+    case ImageLayout::TransferSrc:
+      return VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL;
+    case ImageLayout::TransferDst:
+      return VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL;
+  }
+  return VK_IMAGE_LAYOUT_GENERAL;
+}
+
 }  // namespace
 
 VkFormat to_vk_format(ImageFormat f) {
@@ -241,7 +255,10 @@ void GraphExecutor::record_barriers(VkCommandBuffer cmd, const Graph& graph, con
   for (const Barrier& b : barriers) {
     StageAccess src = to_vk(b.src, true);
     StageAccess dst = to_vk(b.dst, false);
-    if (!b.memory) {
+    // An execution dependency only (write-after-read) needs no access masks, unless the image
+    // changes layout: the transition writes the image and must be made visible to dst.
+    const bool layout_change = b.kind == ResourceKind::Image && b.old_layout != b.new_layout;
+    if (!b.memory && !layout_change) {
       src.accesses = 0;
       dst.accesses = 0;
     }
@@ -259,15 +276,14 @@ void GraphExecutor::record_barriers(VkCommandBuffer cmd, const Graph& graph, con
       bb.size = VK_WHOLE_SIZE;
       buffer_barriers.push_back(bb);
     } else {
-      // Every image lives in GENERAL (storage access and copies both allow it); the only
-      // transition is from UNDEFINED when the contents are discarded.
+      // The graph chose the layouts: GENERAL for storage access, transfer layouts for copies.
       VkImageMemoryBarrier2 ib{VK_STRUCTURE_TYPE_IMAGE_MEMORY_BARRIER_2};
       ib.srcStageMask = src.stages;
       ib.srcAccessMask = src.accesses;
       ib.dstStageMask = dst.stages;
       ib.dstAccessMask = dst.accesses;
-      ib.oldLayout = b.discard ? VK_IMAGE_LAYOUT_UNDEFINED : VK_IMAGE_LAYOUT_GENERAL;
-      ib.newLayout = VK_IMAGE_LAYOUT_GENERAL;
+      ib.oldLayout = to_vk_layout(b.old_layout);
+      ib.newLayout = to_vk_layout(b.new_layout);
       ib.srcQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED;
       ib.dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED;
       ib.image = image_of(graph, b.resource).handle();

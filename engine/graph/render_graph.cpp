@@ -68,6 +68,7 @@ struct Hazard {
   Access last_write = Access::None;         // write accesses of the last writing pass
   Access reads_since_write = Access::None;  // read accesses of passes after it
   Access visible_to = Access::None;         // read accesses the last write was made visible to
+  ImageLayout layout = ImageLayout::Undefined;  // images: the layout the last barrier left
 };
 
 // The earlier accesses that an access `a` must wait for; None when no barrier is needed.
@@ -102,6 +103,9 @@ void apply(Hazard& h, Access a) {
 
 Hazard imported_initial_state(Access import_access) {
   Hazard h;
+  // The executor leaves an imported image in the layout of its last access (the export's
+  // access when it was exported), so that is where the next graph finds it.
+  h.layout = import_access == Access::None ? ImageLayout::Undefined : layout_for(import_access);
   if (has_write(import_access)) {
     h.last_write = import_access & kWriteAccesses;
   } else {
@@ -484,6 +488,16 @@ class Compiler {
     }
   }
 
+  // Images: the layout `access` needs. A change of layout is itself a write to the image, so it
+  // waits for every earlier access (the write and the reads since), even between two reads.
+  static void transition(Hazard& h, Access access, Barrier& b) {
+    const ImageLayout needed = layout_for(access);
+    b.old_layout = b.discard ? ImageLayout::Undefined : h.layout;
+    b.new_layout = needed;
+    if (b.old_layout != needed && !b.discard) b.src |= h.last_write | h.reads_since_write;
+    h.layout = needed;
+  }
+
   void derive_barriers() {
     std::vector<Hazard> slot_state(out_.slots.size());
     std::vector<uint32_t> slot_occupant(out_.slots.size(), kNoResource);
@@ -509,9 +523,10 @@ class Compiler {
           // are the point of importing it.
           const bool discard = first_use && image && info.import_access == Access::None;
           b.src = needed_src(h, access);
-          b.memory = has_write(b.src);
           b.discard = discard;
-          if (any(b.src) || discard) cp.barriers.push_back(b);
+          if (image) transition(h, access, b);
+          b.memory = has_write(b.src);
+          if (any(b.src) || discard || b.old_layout != b.new_layout) cp.barriers.push_back(b);
           apply(h, access);
           continue;
         }
@@ -525,13 +540,19 @@ class Compiler {
           b.src = occupant == kNoResource ? Access::None : h.last_write | h.reads_since_write;
           b.memory = has_write(b.src);
           b.discard = image;
+          if (image) {
+            b.old_layout = ImageLayout::Undefined;
+            b.new_layout = layout_for(access);
+          }
           if (image || any(b.src)) cp.barriers.push_back(b);
           occupant = r;
           h = Hazard{};
+          h.layout = b.new_layout;
         } else {
           b.src = needed_src(h, access);
+          if (image) transition(h, access, b);
           b.memory = has_write(b.src);
-          if (any(b.src)) cp.barriers.push_back(b);
+          if (any(b.src) || b.old_layout != b.new_layout) cp.barriers.push_back(b);
         }
         apply(h, access);
       }
@@ -553,8 +574,12 @@ class Compiler {
       b.resource = r;
       b.src = needed_src(*h, info.export_access);
       b.dst = info.export_access;
+      if (info.kind == ResourceKind::Image) {
+        Hazard copy = *h;
+        transition(copy, info.export_access, b);
+      }
       b.memory = has_write(b.src);
-      if (any(b.src)) out_.final_barriers.push_back(b);
+      if (any(b.src) || b.old_layout != b.new_layout) out_.final_barriers.push_back(b);
     }
   }
 
@@ -605,6 +630,26 @@ std::string to_string(Access a) {
     out += unknown.str();
   }
   return out;
+}
+
+const char* to_string(ImageLayout layout) {
+  switch (layout) {
+    case ImageLayout::Undefined:
+      return "undefined";
+    case ImageLayout::General:
+      return "general";
+    case ImageLayout::TransferSrc:
+      return "transfer-src";
+    case ImageLayout::TransferDst:
+      return "transfer-dst";
+  }
+  return "?";
+}
+
+ImageLayout layout_for(Access a) {
+  if (a == Access::TransferRead) return ImageLayout::TransferSrc;
+  if (a == Access::TransferWrite) return ImageLayout::TransferDst;
+  return ImageLayout::General;
 }
 
 const char* to_string(ImageFormat f) {

@@ -58,6 +58,12 @@ constexpr bool has_read(Access a) { return any(a & kReadAccesses); }
 // "storage-read|transfer-write", for dumps and messages.
 std::string to_string(Access a);
 
+// Image layouts the graph chooses per access: copies use the transfer layouts, everything else
+// GENERAL (storage images must be GENERAL). Undefined: contents not wanted.
+enum class ImageLayout : uint8_t { Undefined, General, TransferSrc, TransferDst };
+const char* to_string(ImageLayout layout);
+ImageLayout layout_for(Access access);
+
 enum class ImageFormat : uint32_t { RGBA32F, RGBA16F, RG32F, R32F, R32UI, RGBA8 };
 const char* to_string(ImageFormat f);
 uint32_t bytes_per_texel(ImageFormat f);
@@ -156,7 +162,8 @@ struct PassInfo {
 // src is the set of earlier accesses it waits for (None on first use); dst the accesses that
 // follow. memory == false means an execution dependency only (write-after-read).
 // discard == true: an image whose earlier contents are not needed (first use, or a new
-// occupant of an aliased slot): the executor transitions it from VK_IMAGE_LAYOUT_UNDEFINED.
+// occupant of an aliased slot): old_layout is Undefined. For images, old_layout/new_layout give
+// the transition (equal when there is none); a layout change alone also makes a barrier.
 struct Barrier {
   ResourceKind kind = ResourceKind::Buffer;
   uint32_t resource = 0;  // logical resource index
@@ -165,6 +172,8 @@ struct Barrier {
   Access dst = Access::None;
   bool memory = false;
   bool discard = false;
+  ImageLayout old_layout = ImageLayout::Undefined;  // images only
+  ImageLayout new_layout = ImageLayout::Undefined;  // images only
 };
 
 struct CompiledPass {

@@ -36,6 +36,8 @@ std::string barrier_text(const Graph& graph, const Barrier& b) {
   out << ": " << to_string(b.src) << " -> " << to_string(b.dst) << ", "
       << (b.memory ? "memory" : "execution only");
   if (b.discard) out << ", discard";
+  if (b.kind == ResourceKind::Image && b.old_layout != b.new_layout)
+    out << ", layout " << to_string(b.old_layout) << " -> " << to_string(b.new_layout);
   return out.str();
 }
 

@@ -30,7 +30,7 @@ BufferHandle add_image_readback_pass(Graph& g, const std::string& name, ImageHan
       VkBufferImageCopy region{};
       region.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
       region.imageExtent = {desc.width, desc.height, 1};
-      vkCmdCopyImageToBuffer(ctx.cmd(), ctx.image(src), VK_IMAGE_LAYOUT_GENERAL, ctx.buffer(dst), 1, &region);
+      vkCmdCopyImageToBuffer(ctx.cmd(), ctx.image(src), VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, ctx.buffer(dst), 1, &region);
     };
   });
   g.export_resource(out, Access::HostRead);

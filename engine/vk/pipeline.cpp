@@ -142,7 +142,7 @@ DescriptorWriter& DescriptorWriter::uniform_buffer(uint32_t binding, VkBuffer bu
 }
 
 DescriptorWriter& DescriptorWriter::storage_image(uint32_t binding, VkImageView view) {
-  // The graph keeps every image in VK_IMAGE_LAYOUT_GENERAL (engine/graph/graph_executor.cpp).
+  // The graph puts every image that a shader accesses in VK_IMAGE_LAYOUT_GENERAL (layout_for).
   entries_.push_back({binding, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE, {}, {VK_NULL_HANDLE, view, VK_IMAGE_LAYOUT_GENERAL}});
   return *this;
 }

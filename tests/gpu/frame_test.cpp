@@ -156,5 +156,25 @@ TEST_F(FrameTest, EveryPassIsTimed) {
   EXPECT_GE(r.report.gpu_total_ms, r.report.passes[0].gpu_ms);
 }
 
+// The whole frame (upload, compute, layout transitions, copies, readback) under
+// synchronization validation, on a small image: the graph's barriers leave nothing to report.
+class SyncValidatedFrameTest : public GpuTest {
+ protected:
+  bool synchronization_validation() const override { return true; }
+};
+
+TEST_F(SyncValidatedFrameTest, FrameWithPreviewHasNoHazards) {
+  FrameRenderer renderer(*context);
+  renderer.set_environment(load_environment_map(test::scene_file("kloofendal_overcast_1k.hdr")));
+  FrameSettings s;
+  s.width = 32;
+  s.height = 24;
+  s.read_preview = true;
+  for (int i = 0; i < 2; ++i) {  // the second frame finds pooled images in their old layouts
+    FrameResult r = renderer.render(s);
+    ASSERT_TRUE(r.radiance && r.preview_rgba8);
+  }
+}
+
 }  // namespace
 }  // namespace sgb

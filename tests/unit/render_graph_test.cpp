@@ -1136,6 +1136,108 @@ TEST(RenderGraphBarriers, ReadModifyWriteIsNotVisibleToTheNextReaderWithoutABarr
   EXPECT_TRUE(raw->memory);
 }
 
+TEST(RenderGraphLayouts, CopiesUseTransferLayoutsAndShadersGeneral) {
+  EXPECT_EQ(layout_for(Access::TransferRead), ImageLayout::TransferSrc);
+  EXPECT_EQ(layout_for(Access::TransferWrite), ImageLayout::TransferDst);
+  EXPECT_EQ(layout_for(Access::StorageRead), ImageLayout::General);
+  EXPECT_EQ(layout_for(Access::StorageReadWrite), ImageLayout::General);
+  EXPECT_EQ(layout_for(Access::TransferRead | Access::TransferWrite), ImageLayout::General);
+}
+
+TEST(RenderGraphLayouts, AlternatingReadKindsTransitionEveryTime) {
+  // write (general) -> copy out (transfer-src) -> shader read (general) -> copy out again: the
+  // last copy finds the write already visible to transfer reads, but the image is in GENERAL
+  // again, so it still needs a transition, which must wait for the shader read before it.
+  Graph g;
+  ImageHandle img;
+  BufferHandle out1, out2, out3;
+  g.add_pass("write", [&](PassBuilder& b) {
+    img = b.write(b.create("image", kImage));
+    return noop();
+  });
+  auto copy = [&](const char* name, BufferHandle& out) {
+    g.add_pass(name, [&](PassBuilder& b) {
+      b.read(img, Access::TransferRead);
+      out = b.write(b.create(std::string(name) + "-out", kHostBuffer), Access::TransferWrite);
+      return noop();
+    });
+    g.export_resource(out, Access::HostRead);
+  };
+  copy("copy-1", out1);
+  g.add_pass("shade", [&](PassBuilder& b) {
+    b.read(img, Access::StorageRead);
+    out2 = b.write(b.create("shade-out", kBuffer));
+    return noop();
+  });
+  g.export_resource(out2, Access::StorageRead);
+  copy("copy-2", out3);
+  const CompiledGraph& c = g.compile();
+
+  const Barrier* w = barrier_on(compiled_pass(g, c, "write"), img.index);
+  ASSERT_TRUE(w);
+  EXPECT_EQ(w->old_layout, ImageLayout::Undefined);
+  EXPECT_EQ(w->new_layout, ImageLayout::General);
+
+  const Barrier* c1 = barrier_on(compiled_pass(g, c, "copy-1"), img.index);
+  ASSERT_TRUE(c1);
+  EXPECT_EQ(c1->old_layout, ImageLayout::General);
+  EXPECT_EQ(c1->new_layout, ImageLayout::TransferSrc);
+  EXPECT_EQ(c1->src, Access::StorageWrite);
+  EXPECT_TRUE(c1->memory);
+
+  const Barrier* sh = barrier_on(compiled_pass(g, c, "shade"), img.index);
+  ASSERT_TRUE(sh);
+  EXPECT_EQ(sh->old_layout, ImageLayout::TransferSrc);
+  EXPECT_EQ(sh->new_layout, ImageLayout::General);
+  EXPECT_TRUE(any(sh->src & Access::TransferRead)) << to_string(sh->src);
+
+  const Barrier* c2 = barrier_on(compiled_pass(g, c, "copy-2"), img.index);
+  ASSERT_TRUE(c2) << "a layout change alone must make a barrier";
+  EXPECT_EQ(c2->old_layout, ImageLayout::General);
+  EXPECT_EQ(c2->new_layout, ImageLayout::TransferSrc);
+  EXPECT_TRUE(any(c2->src & Access::StorageRead)) << to_string(c2->src);
+}
+
+TEST(RenderGraphLayouts, ExportedImageEndsInTheLayoutOfItsExportAccess) {
+  Graph g;
+  ImageHandle img;
+  BufferHandle out;
+  g.add_pass("write", [&](PassBuilder& b) {
+    img = b.write(b.create("image", kImage));
+    return noop();
+  });
+  g.add_pass("copy", [&](PassBuilder& b) {
+    b.read(img, Access::TransferRead);
+    out = b.write(b.create("copy-out", kHostBuffer), Access::TransferWrite);
+    return noop();
+  });
+  g.export_resource(out, Access::HostRead);
+  g.export_resource(img, Access::StorageRead);
+  const CompiledGraph& c = g.compile();
+  const Barrier* f = final_barrier_on(c, img.index);
+  ASSERT_TRUE(f);
+  EXPECT_EQ(f->old_layout, ImageLayout::TransferSrc);
+  EXPECT_EQ(f->new_layout, ImageLayout::General);
+}
+
+TEST(RenderGraphLayouts, ImportedImageStartsInTheLayoutOfItsLastAccess) {
+  Graph g;
+  ImageHandle img = g.import("persistent", kImage, nullptr, Access::TransferRead);
+  BufferHandle out;
+  g.add_pass("shade", [&](PassBuilder& b) {
+    b.read(img, Access::StorageRead);
+    out = b.write(b.create("shade-out", kBuffer));
+    return noop();
+  });
+  g.export_resource(out, Access::StorageRead);
+  const CompiledGraph& c = g.compile();
+  const Barrier* b = barrier_on(compiled_pass(g, c, "shade"), img.index);
+  ASSERT_TRUE(b);
+  EXPECT_FALSE(b->discard);
+  EXPECT_EQ(b->old_layout, ImageLayout::TransferSrc);
+  EXPECT_EQ(b->new_layout, ImageLayout::General);
+}
+
 TEST(RenderGraphBarriers, FirstImageUseDiscardsItsContents) {
   Graph g;
   ImageHandle img;
