@@ -33,7 +33,7 @@ int main(int argc, char** argv) {
                                  "preview exposure in EV (default: the manifest's)")
       ->check(CLI::Range(-64.0f, 64.0f));
   app.add_flag("--half", half, "store half floats instead of float32 (values above 65504 become Inf)");
-  app.add_option("--dump-graph", dump_graph, "write the compiled render graph (text) to this file");
+  app.add_option("--dump-graph", dump_graph, "write the compiled render graph to this file (Graphviz when it ends in .dot, text otherwise)");
   tools::add_device_flags(app, device);
   app.set_version_flag("--version", SGB_VERSION);
 
@@ -86,7 +86,7 @@ int main(int argc, char** argv) {
     if (!dump_graph.empty()) {
       std::FILE* f = std::fopen(dump_graph.c_str(), "w");
       if (!f) throw Error(fmt::format("--dump-graph {}: cannot open for writing", dump_graph));
-      std::fputs(frame.graph_dump.c_str(), f);
+      std::fputs((fs::path(dump_graph).extension() == ".dot" ? frame.graph_dot : frame.graph_dump).c_str(), f);
       std::fclose(f);
       fmt::print("render: wrote graph dump {}\n", dump_graph);
     }

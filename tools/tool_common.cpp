@@ -23,7 +23,8 @@ vk::ContextOptions context_options(const DeviceFlags& f) {
   else if (f.device == "gpu") o.device = vk::DevicePreference::Gpu;
   else if (f.device == "cpu") o.device = vk::DevicePreference::Cpu;
   else o.device_name = f.device;
-  o.validation = f.validation;
+  // On in debug builds (ContextOptions' default) and whenever --validation is given.
+  o.validation = o.validation || f.validation;
   return o;
 }
 

@@ -32,6 +32,7 @@ struct FrameResult {
   std::optional<std::vector<uint8_t>> preview_rgba8;
   graph::ExecutionReport report;
   std::string graph_dump;                    // the compiled graph, text
+  std::string graph_dot;                     // the same, Graphviz
 };
 
 class FrameRenderer {
