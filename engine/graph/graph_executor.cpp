@@ -339,8 +339,9 @@ ExecutionReport GraphExecutor::execute(Graph& graph) {
     }
     record_barriers(cmd, graph, compiled.final_barriers);
   } catch (...) {
-    // Leave the runner reusable: finish the recording without submitting it.
-    vkEndCommandBuffer(cmd);
+    // Leave the runner reusable: finish the recording without submitting it. Its result is
+    // not checked on purpose: the error being propagated is the one to report.
+    (void)vkEndCommandBuffer(cmd);
     release_slots();
     throw;
   }
@@ -369,9 +370,12 @@ ExecutionReport GraphExecutor::execute(Graph& graph) {
     const ResourceInfo& info = graph.resources()[r];
     if (!info.imported || !info.physical) continue;
     Access last = Access::None;
-    for (const CompiledPass& cp : compiled.order)
+    for (const CompiledPass& cp : compiled.order) {
+      Access in_pass = Access::None;  // a pass may declare several accesses: their union
       for (const AccessDecl& a : graph.passes()[cp.pass].accesses)
-        if (a.kind == info.kind && a.resource == r) last = a.access;
+        if (a.kind == info.kind && a.resource == r) in_pass |= a.access;
+      if (any(in_pass)) last = in_pass;
+    }
     if (info.exported) last = info.export_access;
     if (any(last)) info.physical->last_access = last;
   }

@@ -242,9 +242,17 @@ std::vector<DeviceInfo> Context::enumerate_devices() {
   VkInstance instance = VK_NULL_HANDLE;
   SGB_VK_CHECK(vkCreateInstance(&info, nullptr, &instance));
   uint32_t count = 0;
-  vkEnumeratePhysicalDevices(instance, &count, nullptr);
-  std::vector<VkPhysicalDevice> pds(count);
-  vkEnumeratePhysicalDevices(instance, &count, pds.data());
+  std::vector<VkPhysicalDevice> pds;
+  VkResult r = vkEnumeratePhysicalDevices(instance, &count, nullptr);
+  if (r == VK_SUCCESS) {
+    pds.resize(count);
+    r = vkEnumeratePhysicalDevices(instance, &count, pds.data());
+  }
+  if (r != VK_SUCCESS && r != VK_INCOMPLETE) {
+    vkDestroyInstance(instance, nullptr);
+    throw_vk_error(r, "vkEnumeratePhysicalDevices(instance, &count, ...)", __FILE__, __LINE__);
+  }
+  pds.resize(count);
   std::vector<DeviceInfo> out;
   for (VkPhysicalDevice pd : pds) out.push_back(describe(pd));
   vkDestroyInstance(instance, nullptr);

@@ -97,7 +97,7 @@ TEST(RenderTool, WritesAnExrWithSettingsAndPassTimes) {
 TEST(TimeTool, PrintsPerPassTimesAndWritesJson) {
   const std::string json_path = out_dir() + "/time.json";
   fs::remove(json_path);
-  ToolRun r = run(kTime + " --scene " + SGB_SCENES_DIR + "/paper.json --width 64 --height 48 --frames 3 --warmup 1 --json " +
+  ToolRun r = run(kTime + " --scene " + SGB_SCENES_DIR + "/paper.json --width 64 --height 48 --frames 3 --warmup 1 --validation --json " +
               json_path);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("env-background"), std::string::npos) << r.output;
