@@ -37,13 +37,7 @@ constexpr float kInf = std::numeric_limits<float>::infinity();
       << "expected to find \"" << (needle) << "\" in:\n  " << (haystack)
 
 // The project's maps live in <repo>/scenes (the build defines SGB_SCENES_DIR).
-fs::path scenes_dir() {
-#ifdef SGB_SCENES_DIR
-  return fs::path(SGB_SCENES_DIR);
-#else
-  return fs::path("/work/shared/assets");
-#endif
-}
+fs::path scenes_dir() { return fs::path(SGB_SCENES_DIR); }
 
 std::string scene_file(const char* name) {
   const fs::path path = scenes_dir() / name;
