@@ -162,6 +162,29 @@ GraphExecutor::GraphExecutor(vk::Context& context, vk::Allocator& allocator, vk:
 
 GraphExecutor::~GraphExecutor() = default;
 
+namespace {
+
+// A free pooled object with this description and at least these usage flags, else a new one
+// made by `create`. Pooled objects of the current execution are marked in use.
+template <class Pooled, class Desc, class Flags, class Create>
+Pooled* acquire(std::vector<std::unique_ptr<Pooled>>& pool, const Desc& desc, Flags usage, Create&& create) {
+  for (auto& p : pool) {
+    if (!p->in_use && p->desc == desc && (p->usage & usage) == usage) {
+      p->in_use = true;
+      return p.get();
+    }
+  }
+  auto p = std::make_unique<Pooled>();
+  p->desc = desc;
+  p->usage = usage;
+  create(*p);
+  p->in_use = true;
+  pool.push_back(std::move(p));
+  return pool.back().get();
+}
+
+}  // namespace
+
 void GraphExecutor::acquire_slots(const Graph& graph, const CompiledGraph& compiled) {
   slot_buffers_.assign(compiled.slots.size(), nullptr);
   slot_images_.assign(compiled.slots.size(), nullptr);
@@ -169,42 +192,16 @@ void GraphExecutor::acquire_slots(const Graph& graph, const CompiledGraph& compi
     const PhysicalSlot& slot = compiled.slots[s];
     const std::string& name = graph.resources()[slot.occupants.front()].name;
     if (slot.kind == ResourceKind::Buffer) {
-      VkBufferUsageFlags usage = buffer_usage(slot.usage);
-      PooledBuffer* found = nullptr;
-      for (auto& p : buffer_pool_)
-        if (!p->in_use && p->desc == slot.buffer && (p->usage & usage) == usage) {
-          found = p.get();
-          break;
-        }
-      if (!found) {
-        auto p = std::make_unique<PooledBuffer>();
-        p->desc = slot.buffer;
-        p->usage = usage;
-        p->buffer = vk::Buffer(context_, allocator_, slot.buffer.size_bytes, usage,
-                               slot.buffer.host_visible ? vk::MemoryUsage::Readback : vk::MemoryUsage::DeviceLocal, name);
-        found = p.get();
-        buffer_pool_.push_back(std::move(p));
-      }
-      found->in_use = true;
-      slot_buffers_[s] = found;
+      const BufferDesc& d = slot.buffer;
+      slot_buffers_[s] = acquire(buffer_pool_, d, buffer_usage(slot.usage), [&](PooledBuffer& p) {
+        p.buffer = vk::Buffer(context_, allocator_, d.size_bytes, p.usage,
+                              d.host_visible ? vk::MemoryUsage::Readback : vk::MemoryUsage::DeviceLocal, name);
+      });
     } else {
-      VkImageUsageFlags usage = image_usage(slot.usage);
-      PooledImage* found = nullptr;
-      for (auto& p : image_pool_)
-        if (!p->in_use && p->desc == slot.image && (p->usage & usage) == usage) {
-          found = p.get();
-          break;
-        }
-      if (!found) {
-        auto p = std::make_unique<PooledImage>();
-        p->desc = slot.image;
-        p->usage = usage;
-        p->image = vk::Image(context_, allocator_, slot.image.width, slot.image.height, to_vk_format(slot.image.format), usage, name);
-        found = p.get();
-        image_pool_.push_back(std::move(p));
-      }
-      found->in_use = true;
-      slot_images_[s] = found;
+      const ImageDesc& d = slot.image;
+      slot_images_[s] = acquire(image_pool_, d, image_usage(slot.usage), [&](PooledImage& p) {
+        p.image = vk::Image(context_, allocator_, d.width, d.height, to_vk_format(d.format), p.usage, name);
+      });
     }
   }
 }
