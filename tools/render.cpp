@@ -54,6 +54,7 @@ int main(int argc, char** argv) {
     FrameSettings settings = tools::frame_settings(m);
     if (exposure_set) settings.exposure_ev = exposure;
     settings.read_preview = !preview.empty();
+    settings.dump_graph = !dump_graph.empty();
     FrameResult frame = renderer.render(settings);
 
     nlohmann::json settings_json = {

@@ -61,8 +61,10 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
 
   FrameResult result;
   result.report = executor_.execute(g);
-  result.graph_dump = g.dump_text();
-  result.graph_dot = g.dump_graphviz();
+  if (s.dump_graph) {
+    result.graph_dump = g.dump_text();
+    result.graph_dot = g.dump_graphviz();
+  }
   if (s.read_radiance) {
     ImageF img(s.width, s.height, 4);
     std::memcpy(img.texels.data(), executor_.mapped(g, radiance_readback), img.texels.size() * sizeof(float));

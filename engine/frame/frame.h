@@ -25,13 +25,14 @@ struct FrameSettings {
   float exposure_ev = 0.0f;
   bool read_radiance = true;  // read the linear radiance back (for the EXR)
   bool read_preview = false;  // tone-map and read the 8-bit preview back (for a PNG)
+  bool dump_graph = false;    // fill FrameResult::graph_dump and graph_dot (not free: off when timing)
 };
 
 struct FrameResult {
   std::optional<ImageF> radiance;            // RGBA, linear
   std::optional<std::vector<uint8_t>> preview_rgba8;
   graph::ExecutionReport report;
-  std::string graph_dump;                    // the compiled graph, text
+  std::string graph_dump;                    // the compiled graph, text (FrameSettings::dump_graph)
   std::string graph_dot;                     // the same, Graphviz
 };
 

@@ -363,18 +363,21 @@ ExecutionReport GraphExecutor::execute(Graph& graph) {
   for (uint32_t p : compiled.culled) report.culled.push_back(graph.passes()[p].name);
 
   // Record how imported resources were left, so that the next graph imports them correctly.
+  // A pass may declare several accesses to one resource: its last access is their union.
+  std::vector<Access> last(graph.resources().size(), Access::None);
+  std::vector<size_t> last_pass(graph.resources().size(), SIZE_MAX);
+  for (size_t i = 0; i < compiled.order.size(); ++i) {
+    for (const AccessDecl& a : graph.passes()[compiled.order[i].pass].accesses) {
+      if (!graph.resources()[a.resource].imported) continue;
+      last[a.resource] = last_pass[a.resource] == i ? last[a.resource] | a.access : a.access;
+      last_pass[a.resource] = i;
+    }
+  }
   for (uint32_t r = 0; r < graph.resources().size(); ++r) {
     const ResourceInfo& info = graph.resources()[r];
     if (!info.imported || !info.physical) continue;
-    Access last = Access::None;
-    for (const CompiledPass& cp : compiled.order) {
-      Access in_pass = Access::None;  // a pass may declare several accesses: their union
-      for (const AccessDecl& a : graph.passes()[cp.pass].accesses)
-        if (a.kind == info.kind && a.resource == r) in_pass |= a.access;
-      if (any(in_pass)) last = in_pass;
-    }
-    if (info.exported) last = info.export_access;
-    if (any(last)) info.physical->last_access = last;
+    Access then = info.exported ? info.export_access : last[r];
+    if (any(then)) info.physical->last_access = then;
   }
   release_slots();
   report.memory = allocator_.stats();

@@ -540,14 +540,12 @@ class Compiler {
           b.src = occupant == kNoResource ? Access::None : h.last_write | h.reads_since_write;
           b.memory = has_write(b.src);
           b.discard = image;
-          if (image) {
-            b.old_layout = ImageLayout::Undefined;
-            b.new_layout = layout_for(access);
-          }
+          if (image) transition(h, access, b);
           if (image || any(b.src)) cp.barriers.push_back(b);
           occupant = r;
+          const ImageLayout layout = h.layout;
           h = Hazard{};
-          h.layout = b.new_layout;
+          h.layout = layout;
         } else {
           b.src = needed_src(h, access);
           if (image) transition(h, access, b);

@@ -116,6 +116,7 @@ TEST_F(FrameTest, PreviewPassIsCulledWhenNotRequested) {
   FrameSettings s;
   s.width = 64;
   s.height = 48;
+  s.dump_graph = true;
   FrameResult r = renderer->render(s);
   ASSERT_EQ(r.report.culled.size(), 1u);
   EXPECT_EQ(r.report.culled[0], "tonemap-preview");
