@@ -31,8 +31,17 @@ add_library(sgb_engine STATIC
   passes/env_background_pass.cpp
   passes/copy_passes.cpp
   passes/tonemap_pass.cpp
+  passes/persistent_buffer.cpp
+  passes/ray_cast_pass.cpp
   scene/manifest.cpp
   scene/camera.cpp
-  frame/frame.cpp)
+  scene/gltf_loader.cpp
+  scene/bvh.cpp
+  scene/embree_scene.cpp
+  scene/ray_sets.cpp
+  frame/frame.cpp
+  frame/ray_caster.cpp)
 target_link_libraries(sgb_engine PUBLIC sgb_graph sgb_vk sgb_image glm::glm nlohmann_json::nlohmann_json
-  PRIVATE fmt::fmt)
+  PRIVATE fmt::fmt embree)
+# tinygltf stays private: scene.h exposes only sgb types.
+target_link_libraries(sgb_engine PRIVATE TinyGLTF::TinyGLTF)

@@ -4,5 +4,6 @@ sgb_add_shader_library(sgb_shaders
   INCLUDE_DIR ${CMAKE_CURRENT_SOURCE_DIR}
   SOURCES
     env_background.comp
+    ray_cast.comp
     tonemap_preview.comp)
 target_link_libraries(sgb_shaders PUBLIC glm::glm)

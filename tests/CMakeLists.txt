@@ -19,11 +19,37 @@ target_link_libraries(render_graph_test PRIVATE sgb_graph)
 sgb_add_test(image_test unit unit/image_test.cpp)
 target_link_libraries(image_test PRIVATE sgb_image OpenImageIO::OpenImageIO)
 
+sgb_add_test(gltf_test unit unit/gltf_test.cpp unit/gltf_corpus_test.cpp)
+target_link_libraries(gltf_test PRIVATE sgb_engine)
+
+# The malformed-glTF corpus again under AddressSanitizer and UBSan: the loader and the log are
+# compiled here with the sanitizers; tinygltf is the uninstrumented Debian library, but ASan still
+# checks its memcpy/memset through interceptors. UBSan findings abort, so they fail the test.
+add_executable(gltf_corpus_asan
+  unit/gltf_corpus_test.cpp
+  ${PROJECT_SOURCE_DIR}/engine/scene/gltf_loader.cpp
+  ${PROJECT_SOURCE_DIR}/engine/core/log.cpp)
+target_include_directories(gltf_corpus_asan PRIVATE ${PROJECT_SOURCE_DIR}/engine)
+target_link_libraries(gltf_corpus_asan PRIVATE
+  TinyGLTF::TinyGLTF fmt::fmt glm::glm nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
+target_compile_definitions(gltf_corpus_asan PRIVATE SGB_TEST_DATA_DIR="${SGB_TEST_DATA_DIR}")
+set(SGB_SANITIZE_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+target_compile_options(gltf_corpus_asan PRIVATE ${SGB_SANITIZE_FLAGS} -g)
+target_link_options(gltf_corpus_asan PRIVATE ${SGB_SANITIZE_FLAGS})
+gtest_discover_tests(gltf_corpus_asan TEST_PREFIX "asan." PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
+
+sgb_add_test(bvh_test unit unit/bvh_test.cpp)
+target_link_libraries(bvh_test PRIVATE sgb_engine)
+
 sgb_add_test(gpu_runtime_test gpu gpu/runtime_test.cpp)
 target_link_libraries(gpu_runtime_test PRIVATE sgb_engine)
 
 sgb_add_test(gpu_frame_test gpu gpu/frame_test.cpp)
 target_link_libraries(gpu_frame_test PRIVATE sgb_engine)
+
+sgb_add_test(bvh_traversal_test gpu gpu/bvh_traversal_test.cpp)
+target_link_libraries(bvh_traversal_test PRIVATE sgb_engine)
+target_include_directories(bvh_traversal_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 
 sgb_add_test(golden_test golden golden/golden_test.cpp)
 target_link_libraries(golden_test PRIVATE sgb_engine)

@@ -12,3 +12,9 @@ set_target_properties(sgb_render PROPERTIES OUTPUT_NAME render)
 add_executable(sgb_time time.cpp)
 target_link_libraries(sgb_time PRIVATE sgb_tool_common)
 set_target_properties(sgb_time PROPERTIES OUTPUT_NAME time)
+
+# Benchmarks: separate executables that print numbers against a baseline in the same run.
+add_executable(sgb_bench_rays bench_rays.cpp)
+target_link_libraries(sgb_bench_rays PRIVATE sgb_tool_common)
+target_compile_definitions(sgb_bench_rays PRIVATE SGB_SCENES_DIR="${PROJECT_SOURCE_DIR}/scenes")
+set_target_properties(sgb_bench_rays PROPERTIES OUTPUT_NAME bench_rays)

@@ -85,6 +85,7 @@ class DescriptorWriter {
   DescriptorWriter& storage_buffer(uint32_t binding, VkBuffer buffer, VkDeviceSize offset = 0, VkDeviceSize range = VK_WHOLE_SIZE);
   DescriptorWriter& uniform_buffer(uint32_t binding, VkBuffer buffer, VkDeviceSize offset = 0, VkDeviceSize range = VK_WHOLE_SIZE);
   DescriptorWriter& storage_image(uint32_t binding, VkImageView view);
+  DescriptorWriter& uniform_texel_buffer(uint32_t binding, VkBufferView view);
   void write(Context& context, const ComputePipeline& pipeline, VkDescriptorSet set) const;
 
  private:
@@ -93,6 +94,7 @@ class DescriptorWriter {
     VkDescriptorType type;
     VkDescriptorBufferInfo buffer;
     VkDescriptorImageInfo image;
+    VkBufferView texel_view = VK_NULL_HANDLE;
   };
   std::vector<Entry> entries_;
 };

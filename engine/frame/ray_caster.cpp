@@ -1,0 +1,53 @@
+#include "frame/ray_caster.h"
+
+#include <cstring>
+
+#include "passes/copy_passes.h"
+
+namespace sgb {
+
+using namespace graph;
+
+RayCaster::RayCaster(vk::Context& context, const Bvh& bvh)
+    : context_(context), allocator_(context), pipelines_(context), executor_(context, allocator_, pipelines_) {
+  const std::vector<uint32_t> node_texels = bvh_node_texels(bvh);
+  nodes_ = passes::PersistentBuffer::upload(executor_, "bvh-nodes", node_texels.data(), node_texels.size() * 4,
+                                            VK_FORMAT_R32G32B32A32_UINT);
+  triangles_ = passes::PersistentBuffer::upload(executor_, "bvh-triangles", bvh.triangles.data(),
+                                                bvh.triangles.size() * sizeof(gpu::BvhTriangle),
+                                                VK_FORMAT_R32G32B32A32_SFLOAT);
+}
+
+RayCaster::~RayCaster() = default;
+
+RayCaster::Result RayCaster::trace(std::span<const gpu::Ray> rays, passes::RayQuery query, uint32_t ignore_triangle) {
+  Result result;
+  if (rays.empty()) return result;
+  const uint64_t bytes = rays.size_bytes();
+  vk::Buffer staging(context_, allocator_, bytes, VK_BUFFER_USAGE_TRANSFER_SRC_BIT, vk::MemoryUsage::Upload, "rays-staging");
+  std::memcpy(staging.mapped(), rays.data(), bytes);
+  ImportedPhysical staging_physical{&staging, nullptr, Access::HostWrite};
+
+  Graph g;
+  BufferHandle src = g.import("rays-staging", BufferDesc{bytes, true}, &staging_physical, Access::HostWrite);
+  BufferHandle ray_buffer;
+  g.add_pass("upload-rays", [&](PassBuilder& b) {
+    BufferHandle in = b.read(src, Access::TransferRead);
+    ray_buffer = b.write(b.create("rays", BufferDesc{bytes, false}), Access::TransferWrite);
+    return [=, dst = ray_buffer](PassContext& ctx) {
+      VkBufferCopy region{0, 0, bytes};
+      vkCmdCopyBuffer(ctx.cmd(), ctx.buffer(in), ctx.buffer(dst), 1, &region);
+    };
+  });
+  BufferHandle hits = passes::add_ray_cast_pass(g, {nodes_->import(g), triangles_->import(g), nodes_->texel_view(), triangles_->texel_view()}, ray_buffer,
+                                                {uint32_t(rays.size()), query, ignore_triangle});
+  BufferHandle readback = passes::add_buffer_readback_pass(g, "readback-hits", hits);
+  ExecutionReport report = executor_.execute(g);
+  for (const PassTiming& t : report.passes)
+    if (t.name == "ray-cast") result.gpu_ms = t.gpu_ms;
+  result.hits.resize(rays.size());
+  std::memcpy(result.hits.data(), executor_.mapped(g, readback), rays.size() * sizeof(gpu::RayHit));
+  return result;
+}
+
+}  // namespace sgb

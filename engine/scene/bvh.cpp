@@ -1,0 +1,333 @@
+#include "scene/bvh.h"
+
+#include <embree3/rtcore.h>
+#include <embree3/rtcore_builder.h>
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <bit>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <limits>
+
+#include "core/error.h"
+
+namespace sgb {
+
+namespace {
+
+// The builder's intermediate tree lives in Embree's thread-local allocator (freed with the RTCBVH).
+// Child bounds are kept in the parent: Embree may call set-bounds before set-children.
+struct BuildNode {
+  bool leaf = false;
+};
+struct BuildInner : BuildNode {
+  BuildNode* children[2] = {nullptr, nullptr};
+  RTCBounds bounds[2] = {};
+};
+struct BuildLeaf : BuildNode {
+  uint32_t count = 0;
+  uint32_t triangles[1];  // `count` entries follow (allocated with the leaf)
+};
+
+struct BuildInput {
+  std::span<const glm::vec3> positions;
+  std::span<const glm::uvec3> triangles;
+};
+
+void* create_node(RTCThreadLocalAllocator alloc, unsigned int child_count, void*) {
+  void* mem = rtcThreadLocalAlloc(alloc, sizeof(BuildInner), 16);
+  auto* node = new (mem) BuildInner();
+  (void)child_count;  // always 2: maxBranchingFactor is 2
+  return node;
+}
+
+void set_node_children(void* node_ptr, void** children, unsigned int child_count, void*) {
+  auto* node = static_cast<BuildInner*>(node_ptr);
+  for (unsigned i = 0; i < child_count && i < 2; ++i) node->children[i] = static_cast<BuildNode*>(children[i]);
+}
+
+void set_node_bounds(void* node_ptr, const RTCBounds** bounds, unsigned int child_count, void*) {
+  auto* node = static_cast<BuildInner*>(node_ptr);
+  for (unsigned i = 0; i < child_count && i < 2; ++i) node->bounds[i] = *bounds[i];
+}
+
+void* create_leaf(RTCThreadLocalAllocator alloc, const RTCBuildPrimitive* prims, size_t count, void*) {
+  const size_t bytes = sizeof(BuildLeaf) + sizeof(uint32_t) * (count > 0 ? count - 1 : 0);
+  void* mem = rtcThreadLocalAlloc(alloc, bytes, 16);
+  auto* leaf = new (mem) BuildLeaf();
+  leaf->leaf = true;
+  leaf->count = uint32_t(count);
+  for (size_t i = 0; i < count; ++i) leaf->triangles[i] = prims[i].primID;
+  return leaf;
+}
+
+// Spatial splits: the part of the triangle on each side of the plane, clipped to the reference's
+// current bounds (a reference may already be a piece of its triangle).
+void split_primitive(const RTCBuildPrimitive* prim, unsigned int dim, float pos, RTCBounds* left_out, RTCBounds* right_out,
+                     void* user) {
+  const auto& in = *static_cast<const BuildInput*>(user);
+  const glm::uvec3 tri = in.triangles[prim->primID];
+  const glm::vec3 v[3] = {in.positions[tri.x], in.positions[tri.y], in.positions[tri.z]};
+  glm::vec3 lmin(std::numeric_limits<float>::infinity()), lmax(-std::numeric_limits<float>::infinity());
+  glm::vec3 rmin = lmin, rmax = lmax;
+  for (int i = 0; i < 3; ++i) {
+    const glm::vec3& a = v[i];
+    const glm::vec3& b = v[(i + 1) % 3];
+    if (a[dim] <= pos) lmin = glm::min(lmin, a), lmax = glm::max(lmax, a);
+    if (a[dim] >= pos) rmin = glm::min(rmin, a), rmax = glm::max(rmax, a);
+    if ((a[dim] < pos && b[dim] > pos) || (a[dim] > pos && b[dim] < pos)) {
+      const float t = (pos - a[dim]) / (b[dim] - a[dim]);
+      glm::vec3 p = a + (b - a) * t;
+      p[dim] = pos;
+      lmin = glm::min(lmin, p), lmax = glm::max(lmax, p);
+      rmin = glm::min(rmin, p), rmax = glm::max(rmax, p);
+    }
+  }
+  const glm::vec3 pmin(prim->lower_x, prim->lower_y, prim->lower_z), pmax(prim->upper_x, prim->upper_y, prim->upper_z);
+  lmin = glm::max(lmin, pmin), lmax = glm::min(lmax, pmax);
+  rmin = glm::max(rmin, pmin), rmax = glm::min(rmax, pmax);
+  lmax[dim] = std::min(lmax[dim], pos);
+  rmin[dim] = std::max(rmin[dim], pos);
+  *left_out = RTCBounds{lmin.x, lmin.y, lmin.z, 0.0f, lmax.x, lmax.y, lmax.z, 0.0f};
+  *right_out = RTCBounds{rmin.x, rmin.y, rmin.z, 0.0f, rmax.x, rmax.y, rmax.z, 0.0f};
+}
+
+double half_area(const glm::vec3& lo, const glm::vec3& hi) {
+  const glm::dvec3 d = glm::max(glm::dvec3(hi) - glm::dvec3(lo), glm::dvec3(0.0));
+  return d.x * d.y + d.y * d.z + d.z * d.x;
+}
+
+// Child boxes on a 16-bit grid over the scene's bounds, rounded outwards by one extra step so that
+// the shaders' float decode (origin + q * scale, fused or not) never lands inside the true box.
+struct Quantizer {
+  glm::vec3 origin{0.0f}, scale{1.0f};
+
+  static constexpr uint32_t kMax = 65535;
+
+  Quantizer() = default;
+  Quantizer(glm::vec3 lo, glm::vec3 hi) : origin(lo) {
+    const glm::vec3 size = hi - lo;
+    const float largest = std::max({size.x, size.y, size.z, 1e-20f});
+    for (int a = 0; a < 3; ++a) {
+      scale[a] = std::max(size[a], largest * 1e-6f) / float(kMax - 4);
+      // Grow the step until the top of the grid covers the scene (float rounding at large offsets).
+      while (decode_min(kMax - 2, a) < hi[a]) scale[a] *= 1.0001f;
+    }
+  }
+  // The smallest and largest value the shaders may compute for grid value q.
+  float decode_min(uint32_t q, int a) const {
+    const float separate = origin[a] + float(q) * scale[a];
+    const float fused = std::fma(float(q), scale[a], origin[a]);
+    return std::min(separate, fused);
+  }
+  float decode_max(uint32_t q, int a) const {
+    const float separate = origin[a] + float(q) * scale[a];
+    const float fused = std::fma(float(q), scale[a], origin[a]);
+    return std::max(separate, fused);
+  }
+  uint32_t quantize_lo(float v, int a) const {
+    double q = std::floor((double(v) - origin[a]) / scale[a]) - 1.0;
+    uint32_t r = uint32_t(std::clamp(q, 0.0, double(kMax)));
+    while (r > 0 && decode_max(r, a) > v) --r;
+    return r;
+  }
+  uint32_t quantize_hi(float v, int a) const {
+    double q = std::ceil((double(v) - origin[a]) / scale[a]) + 1.0;
+    uint32_t r = uint32_t(std::clamp(q, 0.0, double(kMax)));
+    while (r < kMax && decode_min(r, a) < v) ++r;
+    return r;
+  }
+};
+
+struct Flattener {
+  const BuildInput& in;
+  Bvh& bvh;
+  const BvhBuildOptions& options;
+  Quantizer quantizer;
+  double root_area = 1.0;
+
+  static float bits(uint32_t u) { return std::bit_cast<float>(u); }
+
+  uint32_t emit_leaf(const BuildLeaf* leaf) {
+    const uint32_t first = uint32_t(bvh.triangles.size());
+    for (uint32_t i = 0; i < leaf->count; ++i) {
+      const uint32_t id = leaf->triangles[i];
+      const glm::uvec3 t = in.triangles[id];
+      bvh.triangles.push_back(gpu::BvhTriangle{glm::vec4(in.positions[t.x], bits(id)), glm::vec4(in.positions[t.y], 0.0f),
+                                               glm::vec4(in.positions[t.z], 0.0f)});
+    }
+    ++bvh.stats.leaf_count;
+    return first;
+  }
+
+  void set_child(gpu::BvhNode& n, int side, const glm::vec3& lo, const glm::vec3& hi, uint32_t index, uint32_t count) {
+    gpu::BvhChild& c = side == 0 ? n.left : n.right;
+    if (index == SGB_BVH_INVALID) {
+      c = gpu::BvhChild{0u, 0u, 0u, SGB_BVH_INVALID};
+      return;
+    }
+    uint32_t q[6];
+    for (int a = 0; a < 3; ++a) q[a] = quantizer.quantize_lo(lo[a], a), q[3 + a] = quantizer.quantize_hi(hi[a], a);
+    c.lo_xy = q[0] | q[1] << 16;
+    c.lo_z_hi_x = q[2] | q[3] << 16;
+    c.hi_yz = q[4] | q[5] << 16;
+    c.ref = index | count << SGB_BVH_COUNT_SHIFT;
+  }
+
+  // Emits `node` (an inner node) at index `index`; children follow depth-first.
+  void emit_inner(const BuildInner* node, uint32_t index, uint32_t depth) {
+    if (depth > SGB_BVH_MAX_DEPTH)
+      throw Error(fmt::format("BVH build: tree deeper than the traversal stack ({} levels); the scene has too many "
+                              "coincident triangles",
+                              SGB_BVH_MAX_DEPTH));
+    bvh.stats.max_depth = std::max(bvh.stats.max_depth, depth);
+    for (int side = 0; side < 2; ++side) {
+      const RTCBounds& b = node->bounds[side];
+      const glm::vec3 lo(b.lower_x, b.lower_y, b.lower_z), hi(b.upper_x, b.upper_y, b.upper_z);
+      const BuildNode* child = node->children[side];
+      if (child->leaf) {
+        const auto* leaf = static_cast<const BuildLeaf*>(child);
+        const uint32_t first = emit_leaf(leaf);
+        set_child(bvh.nodes[index], side, lo, hi, first, leaf->count);
+        bvh.stats.sah_cost += half_area(lo, hi) / root_area * options.intersection_cost * leaf->count;
+        bvh.stats.max_depth = std::max(bvh.stats.max_depth, depth + 1);
+      } else {
+        const uint32_t child_index = uint32_t(bvh.nodes.size());
+        bvh.nodes.emplace_back();
+        set_child(bvh.nodes[index], side, lo, hi, child_index, 0);
+        bvh.stats.sah_cost += half_area(lo, hi) / root_area * options.traversal_cost;
+        emit_inner(static_cast<const BuildInner*>(child), child_index, depth + 1);
+      }
+    }
+  }
+};
+
+void check_input(std::span<const glm::vec3> positions, std::span<const glm::uvec3> triangles) {
+  for (size_t i = 0; i < positions.size(); ++i)
+    if (!std::isfinite(positions[i].x) || !std::isfinite(positions[i].y) || !std::isfinite(positions[i].z))
+      throw InputError(fmt::format("BVH build: position {} is not finite ({}, {}, {})", i, positions[i].x, positions[i].y,
+                                   positions[i].z));
+  for (size_t i = 0; i < triangles.size(); ++i)
+    for (int k = 0; k < 3; ++k)
+      if (triangles[i][k] >= positions.size())
+        throw InputError(fmt::format("BVH build: triangle {} uses vertex {}, past the {} positions", i, triangles[i][k],
+                                     positions.size()));
+  if (triangles.size() * 2 >= SGB_BVH_INDEX_MASK)
+    throw InputError(fmt::format("BVH build: {} triangles is more than the layout's 32-bit ids allow", triangles.size()));
+}
+
+}  // namespace
+
+std::vector<uint32_t> bvh_node_texels(const Bvh& bvh) {
+  std::vector<uint32_t> out((sizeof(gpu::BvhHeader) + bvh.nodes.size() * sizeof(gpu::BvhNode)) / 4);
+  std::memcpy(out.data(), &bvh.header, sizeof(gpu::BvhHeader));
+  std::memcpy(out.data() + sizeof(gpu::BvhHeader) / 4, bvh.nodes.data(), bvh.nodes.size() * sizeof(gpu::BvhNode));
+  return out;
+}
+
+void bvh_child_bounds(const gpu::BvhHeader& h, const gpu::BvhChild& c, glm::vec3& lo, glm::vec3& hi) {
+  const glm::vec3 qlo(float(c.lo_xy & 0xFFFFu), float(c.lo_xy >> 16), float(c.lo_z_hi_x & 0xFFFFu));
+  const glm::vec3 qhi(float(c.lo_z_hi_x >> 16), float(c.hi_yz & 0xFFFFu), float(c.hi_yz >> 16));
+  lo = glm::vec3(h.origin) + qlo * glm::vec3(h.scale);
+  hi = glm::vec3(h.origin) + qhi * glm::vec3(h.scale);
+}
+
+Bvh build_bvh(std::span<const glm::vec3> positions, std::span<const glm::uvec3> triangles, const BvhBuildOptions& options) {
+  check_input(positions, triangles);
+  const auto start = std::chrono::steady_clock::now();
+  Bvh bvh;
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+
+  if (triangles.empty()) {
+    // Two empty children: count 0 and an invalid ref, which the traversal never follows.
+    gpu::BvhNode root{};
+    root.left = root.right = gpu::BvhChild{0u, 0u, 0u, SGB_BVH_INVALID};
+    bvh.nodes.push_back(root);
+    bvh.header = gpu::BvhHeader{glm::vec4(0.0f), glm::vec4(1.0f, 1.0f, 1.0f, 0.0f)};
+    bvh.stats.node_count = 1;
+    bvh.stats.max_depth = 1;
+    return bvh;
+  }
+
+  // One build primitive per triangle; spare capacity for the references spatial splits create.
+  const bool splits = options.quality == BvhQuality::High;
+  const size_t capacity = splits ? size_t(double(triangles.size()) * std::max(1.0f, options.split_capacity)) : triangles.size();
+  std::vector<RTCBuildPrimitive> prims(capacity);
+  glm::vec3 scene_min(kInf), scene_max(-kInf);
+  for (size_t i = 0; i < triangles.size(); ++i) {
+    const glm::uvec3 t = triangles[i];
+    const glm::vec3 lo = glm::min(positions[t.x], glm::min(positions[t.y], positions[t.z]));
+    const glm::vec3 hi = glm::max(positions[t.x], glm::max(positions[t.y], positions[t.z]));
+    prims[i] = RTCBuildPrimitive{lo.x, lo.y, lo.z, 0u, hi.x, hi.y, hi.z, uint32_t(i)};
+    scene_min = glm::min(scene_min, lo);
+    scene_max = glm::max(scene_max, hi);
+  }
+
+  RTCDevice device = rtcNewDevice(nullptr);
+  if (!device) throw Error(fmt::format("BVH build: rtcNewDevice failed (Embree error {})", int(rtcGetDeviceError(nullptr))));
+  RTCBVH rtc_bvh = rtcNewBVH(device);
+  BuildInput input{positions, triangles};
+
+  RTCBuildArguments args = rtcDefaultBuildArguments();
+  args.byteSize = sizeof(args);
+  args.buildQuality = options.quality == BvhQuality::Low      ? RTC_BUILD_QUALITY_LOW
+                      : options.quality == BvhQuality::Medium ? RTC_BUILD_QUALITY_MEDIUM
+                                                              : RTC_BUILD_QUALITY_HIGH;
+  args.buildFlags = RTC_BUILD_FLAG_NONE;
+  args.maxBranchingFactor = 2;
+  args.maxDepth = SGB_BVH_MAX_DEPTH - 2;
+  args.sahBlockSize = 1;
+  args.minLeafSize = 1;
+  args.maxLeafSize = std::clamp(options.max_leaf_size, 1u, SGB_BVH_MAX_LEAF);
+  args.traversalCost = options.traversal_cost;
+  args.intersectionCost = options.intersection_cost;
+  args.bvh = rtc_bvh;
+  args.primitives = prims.data();
+  args.primitiveCount = triangles.size();
+  args.primitiveArrayCapacity = capacity;
+  args.createNode = create_node;
+  args.setNodeChildren = set_node_children;
+  args.setNodeBounds = set_node_bounds;
+  args.createLeaf = create_leaf;
+  args.splitPrimitive = splits ? split_primitive : nullptr;
+  args.buildProgress = nullptr;
+  args.userPtr = &input;
+
+  auto* root = static_cast<BuildNode*>(rtcBuildBVH(&args));
+  const RTCError err = rtcGetDeviceError(device);
+  try {
+    if (!root || err != RTC_ERROR_NONE) throw Error(fmt::format("BVH build: rtcBuildBVH failed (Embree error {})", int(err)));
+    Flattener flat{input, bvh, options, Quantizer(scene_min, scene_max), half_area(scene_min, scene_max)};
+    bvh.header = gpu::BvhHeader{glm::vec4(flat.quantizer.origin, 0.0f), glm::vec4(flat.quantizer.scale, 0.0f)};
+    if (flat.root_area <= 0.0) flat.root_area = 1.0;
+    bvh.nodes.emplace_back();
+    if (root->leaf) {
+      // A tiny scene: the root's left child is the leaf, the right one empty.
+      const auto* leaf = static_cast<const BuildLeaf*>(root);
+      flat.set_child(bvh.nodes[0], 0, scene_min, scene_max, flat.emit_leaf(leaf), leaf->count);
+      flat.set_child(bvh.nodes[0], 1, glm::vec3(kInf), glm::vec3(-kInf), SGB_BVH_INVALID, 0);
+      bvh.stats.sah_cost = options.traversal_cost + options.intersection_cost * leaf->count;
+      bvh.stats.max_depth = 2;
+    } else {
+      bvh.stats.sah_cost = options.traversal_cost;
+      flat.emit_inner(static_cast<const BuildInner*>(root), 0, 1);
+    }
+  } catch (...) {
+    rtcReleaseBVH(rtc_bvh);
+    rtcReleaseDevice(device);
+    throw;
+  }
+  rtcReleaseBVH(rtc_bvh);
+  rtcReleaseDevice(device);
+
+  bvh.bounds_min = scene_min;
+  bvh.bounds_max = scene_max;
+  bvh.stats.node_count = uint32_t(bvh.nodes.size());
+  bvh.stats.triangle_references = uint32_t(bvh.triangles.size());
+  bvh.stats.build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  return bvh;
+}
+
+}  // namespace sgb
