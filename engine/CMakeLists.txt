@@ -33,6 +33,7 @@ add_library(sgb_engine STATIC
   passes/tonemap_pass.cpp
   passes/persistent_buffer.cpp
   passes/ray_cast_pass.cpp
+  passes/gbuffer_pass.cpp
   scene/manifest.cpp
   scene/camera.cpp
   scene/gltf_loader.cpp
@@ -40,7 +41,8 @@ add_library(sgb_engine STATIC
   scene/embree_scene.cpp
   scene/ray_sets.cpp
   frame/frame.cpp
-  frame/ray_caster.cpp)
+  frame/ray_caster.cpp
+  frame/device_scene.cpp)
 target_link_libraries(sgb_engine PUBLIC sgb_graph sgb_vk sgb_image glm::glm nlohmann_json::nlohmann_json
   PRIVATE fmt::fmt embree)
 # tinygltf stays private: scene.h exposes only sgb types.

@@ -5,5 +5,6 @@ sgb_add_shader_library(sgb_shaders
   SOURCES
     env_background.comp
     ray_cast.comp
+    gbuffer.comp
     tonemap_preview.comp)
 target_link_libraries(sgb_shaders PUBLIC glm::glm)

@@ -61,3 +61,9 @@ target_compile_definitions(tools_test PRIVATE
   SGB_RENDER_EXE="$<TARGET_FILE:sgb_render>"
   SGB_TIME_EXE="$<TARGET_FILE:sgb_time>")
 add_dependencies(tools_test sgb_render sgb_time)
+
+sgb_add_test(gpu_gbuffer_test gpu gpu/gbuffer_test.cpp)
+target_link_libraries(gpu_gbuffer_test PRIVATE sgb_engine)
+
+sgb_add_test(manifest_test unit unit/manifest_test.cpp)
+target_link_libraries(manifest_test PRIVATE sgb_engine)

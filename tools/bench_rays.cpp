@@ -59,6 +59,8 @@ int main(int argc, char** argv) {
   bool procedural = false;
   uint32_t width = 1024, height = 768, repeats = 5;
   uint32_t embree_threads = 0;
+  BvhBuildOptions bvh_options;
+  std::string quality = "high";
   tools::DeviceFlags device;
   app.add_option("--mesh", mesh, "glTF scene to trace (default: the paper scene)");
   app.add_flag("--procedural", procedural, "trace the built-in procedural scene instead of --mesh");
@@ -67,6 +69,15 @@ int main(int argc, char** argv) {
   app.add_option("--repeats", repeats, "timed repetitions per ray set (median reported)")->check(CLI::Range(1u, 100u));
   app.add_option("--embree-threads", embree_threads, "Embree threads (0: all cores)");
   app.add_option("--json", json_path, "also write the results as JSON");
+  app.add_option("--bvh-quality", quality, "BVH build quality: low, medium or high (spatial splits)")
+      ->check(CLI::IsMember({"low", "medium", "high"}))
+      ->capture_default_str();
+  app.add_option("--leaf-size", bvh_options.max_leaf_size, "most triangles per BVH leaf")
+      ->check(CLI::Range(1u, SGB_BVH_MAX_LEAF))
+      ->capture_default_str();
+  app.add_option("--traversal-cost", bvh_options.traversal_cost, "SAH cost of a node step against one triangle test")
+      ->check(CLI::Range(0.05f, 20.0f))
+      ->capture_default_str();
   tools::add_device_flags(app, device);
   return tools::run(app, argc, argv, [&] {
     std::vector<glm::vec3> positions;
@@ -80,7 +91,8 @@ int main(int argc, char** argv) {
       positions = std::move(scene.positions);
       triangles = std::move(scene.triangles);
     }
-    const Bvh bvh = build_bvh(positions, triangles);
+    bvh_options.quality = quality == "low" ? BvhQuality::Low : quality == "medium" ? BvhQuality::Medium : BvhQuality::High;
+    const Bvh bvh = build_bvh(positions, triangles, bvh_options);
     const uint32_t threads = embree_threads ? embree_threads : std::max(1u, std::thread::hardware_concurrency());
     vk::Context context(tools::context_options(device));
     fmt::print("scene: {} ({} triangles)\n", procedural ? "procedural" : mesh, triangles.size());
@@ -91,7 +103,7 @@ int main(int argc, char** argv) {
 
     EmbreeScene embree(positions, triangles);
     RayCaster caster(context, bvh);
-    const Camera camera = load_scene(SGB_DEFAULT_SCENE).camera;
+    const Camera camera = tools::load_scene_and_environment(SGB_DEFAULT_SCENE, 0, 0).camera;
     std::vector<gpu::Ray> camera_rays = raysets::camera_rays(camera, width, height);
     std::vector<gpu::RayHit> camera_hits(camera_rays.size());
     embree.intersect(camera_rays, camera_hits, threads);

@@ -1,6 +1,9 @@
 // render: the headless batch renderer. Renders a scene (manifest or environment map) to a
-// float EXR with the settings and per-pass times in its header; prints where it wrote.
+// float EXR with the settings and per-pass times in its header; prints where it wrote. With
+// geometry, the EXR also holds the G-buffer as AOV layers (P, N, Ng, Z, albedo, triangle_id,
+// material_id, bary) unless --no-aovs is given.
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -23,6 +26,7 @@ int main(int argc, char** argv) {
   float exposure = 0.0f;
   bool exposure_set = false;
   bool half = false;
+  bool no_aovs = false;
   tools::DeviceFlags device;
   app.add_option("--scene,-s,scene", scene, "scene manifest (.json) or environment map (.hdr, .exr)")->capture_default_str();
   app.add_option("--out,-o,--outfile", out, "output EXR (default: out/<scene name>.exr)");
@@ -32,6 +36,7 @@ int main(int argc, char** argv) {
   app.add_option_function<float>("--exposure", [&](float v) { exposure = v; exposure_set = true; },
                                  "preview exposure in EV (default: the manifest's)")
       ->check(CLI::Range(-64.0f, 64.0f));
+  app.add_flag("--no-aovs", no_aovs, "write only the radiance (R, G, B, A), not the G-buffer layers");
   app.add_flag("--half", half, "store half floats instead of float32 (values above 65504 become Inf)");
   app.add_option("--dump-graph", dump_graph, "write the compiled render graph to this file (Graphviz when it ends in .dot, text otherwise)");
   tools::add_device_flags(app, device);
@@ -51,7 +56,9 @@ int main(int argc, char** argv) {
     vk::Context context(tools::context_options(device));
     FrameRenderer renderer(context);
     renderer.set_environment(loaded.environment);
-    FrameSettings settings = tools::frame_settings(m);
+    if (loaded.scene) renderer.set_scene(*loaded.scene);
+    FrameSettings settings = tools::frame_settings(loaded);
+    settings.read_aovs = !no_aovs && renderer.bvh_stats() != nullptr;
     if (exposure_set) settings.exposure_ev = exposure;
     settings.read_preview = !preview.empty();
     settings.dump_graph = !dump_graph.empty();
@@ -60,9 +67,11 @@ int main(int argc, char** argv) {
     nlohmann::json settings_json = {
         {"scene", m.source},     {"environment", m.environment_path}, {"width", settings.width},
         {"height", settings.height}, {"env_rotation_deg", settings.env_rotation_deg},
-        {"env_intensity", settings.env_intensity}, {"yfov_deg", m.camera.yfov_deg},
-        {"eye", {m.camera.eye.x, m.camera.eye.y, m.camera.eye.z}},
-        {"target", {m.camera.target.x, m.camera.target.y, m.camera.target.z}}};
+        {"env_intensity", settings.env_intensity}, {"yfov_deg", settings.camera.yfov_deg},
+        {"gltf", m.gltf_path},
+        {"eye", {settings.camera.eye.x, settings.camera.eye.y, settings.camera.eye.z}},
+        {"target", {settings.camera.target.x, settings.camera.target.y, settings.camera.target.z}},
+        {"up", {settings.camera.up.x, settings.camera.up.y, settings.camera.up.z}}};
     std::vector<ImageAttribute> meta = {
         ImageAttribute::string("sgbounce:version", SGB_VERSION),
         ImageAttribute::string("sgbounce:scene", m.name),
@@ -74,9 +83,33 @@ int main(int argc, char** argv) {
       meta.push_back(ImageAttribute::real("render:passMs:" + t.name, t.gpu_ms));
       meta.push_back(ImageAttribute::real("render:passCpuMs:" + t.name, t.cpu_ms));
     }
-    write_exr(out, *frame.radiance, meta, ExrWriteOptions{half, {"R", "G", "B", "A"}});
-    fmt::print("render: wrote {} ({}x{}, scene '{}', {} on {})\n", out, settings.width, settings.height, m.name,
+    if (const BvhStats* bvh = renderer.bvh_stats()) {
+      meta.push_back(ImageAttribute::integer("sgbounce:bvhNodes", bvh->node_count));
+      meta.push_back(ImageAttribute::integer("sgbounce:bvhDepth", bvh->max_depth));
+      meta.push_back(ImageAttribute::real("sgbounce:bvhSahCost", bvh->sah_cost));
+      meta.push_back(ImageAttribute::real("sgbounce:bvhBuildMs", bvh->build_ms));
+    }
+    std::vector<std::string> channels = {"R", "G", "B", "A"};
+    ImageF image = std::move(*frame.radiance);
+    if (frame.aovs) {
+      // Radiance and AOVs interleaved into one multi-layer image.
+      const ImageF& aovs = *frame.aovs;
+      ImageF all(image.width, image.height, image.channels + aovs.channels);
+      for (uint32_t y = 0; y < image.height; ++y)
+        for (uint32_t x = 0; x < image.width; ++x) {
+          for (uint32_t c = 0; c < image.channels; ++c) all.at(x, y, c) = image.at(x, y, c);
+          for (uint32_t c = 0; c < aovs.channels; ++c) all.at(x, y, image.channels + c) = aovs.at(x, y, c);
+        }
+      image = std::move(all);
+      channels.insert(channels.end(), aov_channel_names().begin(), aov_channel_names().end());
+    }
+    write_exr(out, image, meta, ExrWriteOptions{half, channels});
+    fmt::print("render: wrote {} ({}x{}, scene '{}', {}{} on {})\n", out, settings.width, settings.height, m.name,
+               m.gltf_path.empty() ? "" : fs::path(m.gltf_path).filename().string() + " under ",
                fs::path(m.environment_path).filename().string(), context.device_info().name);
+    if (frame.aovs) fmt::print("  layers: R G B A and the G-buffer AOVs {}\n", fmt::join(aov_channel_names(), " "));
+    if (loaded.scene)
+      fmt::print("  note: surfaces have no shading yet (radiance 0 where geometry is hit); see the albedo and N layers\n");
     for (const graph::PassTiming& t : frame.report.passes)
       fmt::print("  pass {:<22} gpu {:8.3f} ms   cpu {:7.3f} ms\n", t.name, t.gpu_ms, t.cpu_ms);
     for (const std::string& c : frame.report.culled) fmt::print("  pass {:<22} culled (output not requested)\n", c);

@@ -52,7 +52,8 @@ int main(int argc, char** argv) {
     vk::Context context(tools::context_options(device));
     FrameRenderer renderer(context);
     renderer.set_environment(loaded.environment);
-    FrameSettings settings = tools::frame_settings(loaded.manifest);
+    if (loaded.scene) renderer.set_scene(*loaded.scene);
+    FrameSettings settings = tools::frame_settings(loaded);
     // What a frame of the batch renderer does: render and read the radiance back.
     settings.read_radiance = true;
 

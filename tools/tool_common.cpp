@@ -60,15 +60,18 @@ LoadedScene load_scene_and_environment(const std::string& scene_path, uint32_t w
   s.manifest = load_scene(scene_path);
   if (width) s.manifest.width = width;
   if (height) s.manifest.height = height;
+  if (!s.manifest.gltf_path.empty()) s.scene = load_gltf(s.manifest.gltf_path);
+  s.camera = resolve_camera(s.manifest, s.scene ? &*s.scene : nullptr);
   s.environment = load_environment_map(s.manifest.environment_path);
   return s;
 }
 
-FrameSettings frame_settings(const SceneManifest& m) {
+FrameSettings frame_settings(const LoadedScene& loaded) {
+  const SceneManifest& m = loaded.manifest;
   FrameSettings f;
   f.width = m.width;
   f.height = m.height;
-  f.camera = m.camera;
+  f.camera = loaded.camera;
   f.env_rotation_deg = m.env_rotation_deg;
   f.env_intensity = m.env_intensity;
   f.exposure_ev = m.exposure_ev;

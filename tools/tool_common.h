@@ -3,10 +3,12 @@
 #include <CLI/CLI.hpp>
 
 #include <functional>
+#include <optional>
 #include <string>
 
 #include "frame/frame.h"
 #include "scene/manifest.h"
+#include "scene/scene.h"
 #include "vk/context.h"
 
 namespace sgb::tools {
@@ -25,13 +27,16 @@ vk::ContextOptions context_options(const DeviceFlags& flags);
 // here and only here.
 int run(CLI::App& app, int argc, char** argv, const std::function<int()>& body);
 
-// Loads the scene and its environment map, applying --width/--height overrides (0 = manifest).
+// Loads the manifest, its glTF scene (if it names one) and environment map, resolves the camera,
+// and applies --width/--height overrides (0 = manifest).
 struct LoadedScene {
   SceneManifest manifest;
+  std::optional<Scene> scene;
+  Camera camera;
   EnvironmentMap environment;
 };
 LoadedScene load_scene_and_environment(const std::string& scene_path, uint32_t width, uint32_t height);
 
-FrameSettings frame_settings(const SceneManifest& m);
+FrameSettings frame_settings(const LoadedScene& loaded);
 
 }  // namespace sgb::tools

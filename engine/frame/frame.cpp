@@ -2,10 +2,14 @@
 
 #include <fmt/format.h>
 
+#include <bit>
 #include <cstring>
 
 #include "passes/copy_passes.h"
+#include "core/log.h"
 #include "passes/env_background_pass.h"
+#include "passes/gbuffer_pass.h"
+#include "shared/gbuffer.h"
 #include "passes/tonemap_pass.h"
 
 namespace sgb {
@@ -45,19 +49,52 @@ void FrameRenderer::set_environment(const EnvironmentMap& map) {
   executor_.execute(g);
 }
 
+const std::vector<std::string>& aov_channel_names() {
+  static const std::vector<std::string> names = {"P.X",      "P.Y",      "P.Z",      "N.X",         "N.Y",
+                                                 "N.Z",      "Ng.X",     "Ng.Y",     "Ng.Z",        "Z",
+                                                 "albedo.R", "albedo.G", "albedo.B", "triangle_id", "material_id",
+                                                 "bary.U",   "bary.V"};
+  return names;
+}
+
+void FrameRenderer::set_scene(const Scene& scene, const BvhBuildOptions& bvh_options) {
+  scene_.reset();
+  if (scene.triangles.empty()) return;
+  const Bvh bvh = build_bvh(scene.positions, scene.triangles, bvh_options);
+  bvh_stats_ = bvh.stats;
+  log_info(fmt::format("BVH of {}: {} triangles, {} nodes, {} leaves, depth {}, SAH cost {:.2f}, built in {:.1f} ms",
+                       scene.source, scene.triangles.size(), bvh.stats.node_count, bvh.stats.leaf_count, bvh.stats.max_depth,
+                       bvh.stats.sah_cost, bvh.stats.build_ms));
+  scene_ = std::make_unique<DeviceScene>(executor_, scene, bvh);
+  base_colors_.clear();
+  for (const Material& m : scene.materials) base_colors_.push_back(m.base_color);
+}
+
 FrameResult FrameRenderer::render(const FrameSettings& s) {
   if (!env_texels_.valid()) throw Error("FrameRenderer::render: no environment map; call set_environment first");
+  if (s.read_aovs && !scene_) throw Error("FrameRenderer::render: AOVs requested without a scene; call set_scene first");
   Graph g;
   BufferHandle texels = g.import("env-texels", BufferDesc{env_texels_.size_bytes(), false}, &env_physical_, env_physical_.last_access);
 
-  passes::EnvBackgroundOutputs background = passes::add_env_background_pass(
-      g, {texels, env_width_, env_height_}, {s.camera, s.width, s.height, s.env_rotation_deg, s.env_intensity});
+  ImageHandle radiance;
+  BufferHandle gbuffer;
+  if (scene_) {
+    passes::GBufferOutputs primary = passes::add_gbuffer_pass(
+        g, {scene_->import(g), texels, env_width_, env_height_}, {s.camera, s.width, s.height, s.env_rotation_deg, s.env_intensity});
+    radiance = primary.radiance;
+    gbuffer = primary.gbuffer;
+  } else {
+    radiance = passes::add_env_background_pass(g, {texels, env_width_, env_height_},
+                                               {s.camera, s.width, s.height, s.env_rotation_deg, s.env_intensity})
+                   .radiance;
+  }
   // The preview is always declared; when nobody reads it back the graph culls it.
-  passes::TonemapOutputs preview = passes::add_tonemap_pass(g, background.radiance, s.exposure_ev);
+  passes::TonemapOutputs preview = passes::add_tonemap_pass(g, radiance, s.exposure_ev);
 
-  BufferHandle radiance_readback, preview_readback;
-  if (s.read_radiance) radiance_readback = passes::add_image_readback_pass(g, "readback-radiance", background.radiance);
+  BufferHandle radiance_readback, preview_readback, gbuffer_readback;
+  if (s.read_radiance) radiance_readback = passes::add_image_readback_pass(g, "readback-radiance", radiance);
   if (s.read_preview) preview_readback = passes::add_image_readback_pass(g, "readback-preview", preview.preview);
+  if (s.read_aovs) gbuffer_readback = passes::add_buffer_readback_pass(g, "readback-gbuffer", gbuffer);
 
   FrameResult result;
   result.report = executor_.execute(g);
@@ -74,6 +111,25 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
     std::vector<uint8_t> bytes(size_t(s.width) * s.height * 4);
     std::memcpy(bytes.data(), executor_.mapped(g, preview_readback), bytes.size());
     result.preview_rgba8 = std::move(bytes);
+  }
+  if (s.read_aovs) {
+    const auto* texels = static_cast<const gpu::GBufferTexel*>(executor_.mapped(g, gbuffer_readback));
+    ImageF aovs(s.width, s.height, uint32_t(aov_channel_names().size()));
+    for (uint32_t y = 0; y < s.height; ++y)
+      for (uint32_t x = 0; x < s.width; ++x) {
+        const gpu::GBufferTexel& t = texels[size_t(y) * s.width + x];
+        const uint32_t triangle = std::bit_cast<uint32_t>(t.geometric_normal.w);
+        const uint32_t material = std::bit_cast<uint32_t>(t.shading_normal.w);
+        const bool hit = triangle != SGB_BVH_INVALID;
+        const glm::vec3 albedo = hit && material < base_colors_.size() ? base_colors_[material] : glm::vec3(0.0f);
+        const float values[] = {t.position_depth.x,   t.position_depth.y,   t.position_depth.z,  t.shading_normal.x,
+                                t.shading_normal.y,   t.shading_normal.z,   t.geometric_normal.x, t.geometric_normal.y,
+                                t.geometric_normal.z, t.position_depth.w,   albedo.r,            albedo.g,
+                                albedo.b,             hit ? float(triangle) : -1.0f, hit ? float(material) : -1.0f,
+                                t.barycentrics.x,     t.barycentrics.y};
+        for (uint32_t c = 0; c < aovs.channels; ++c) aovs.at(x, y, c) = values[c];
+      }
+    result.aovs = std::move(aovs);
   }
   return result;
 }

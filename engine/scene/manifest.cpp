@@ -9,6 +9,7 @@
 #include <set>
 
 #include "core/error.h"
+#include "scene/scene.h"
 
 namespace sgb {
 
@@ -95,8 +96,15 @@ SceneManifest load_scene(const std::string& path) {
     throw InputError(fmt::format("{}: not valid JSON: {}", path, e.what()));
   }
   Reader r{path};
-  r.only_keys(doc, "", {"name", "environment", "camera", "render"});
+  r.only_keys(doc, "", {"name", "gltf", "environment", "camera", "render"});
   m.name = doc.contains("name") ? r.string(doc["name"], "name") : fs::path(path).stem().string();
+
+  if (doc.contains("gltf")) {
+    fs::path gltf = r.string(doc["gltf"], "gltf");
+    if (gltf.is_relative()) gltf = fs::path(path).parent_path() / gltf;
+    if (!fs::exists(gltf, ec)) r.fail("gltf", fmt::format("{} does not exist (expected a .gltf or .glb file)", gltf.string()));
+    m.gltf_path = gltf.lexically_normal().string();
+  }
 
   if (!doc.contains("environment")) r.fail("environment", "missing: a manifest must name an environment map");
   const json& env = doc["environment"];
@@ -116,10 +124,13 @@ SceneManifest load_scene(const std::string& path) {
     if (cam.contains("target")) m.camera.target = r.vec3(cam["target"], "camera.target");
     if (cam.contains("up")) m.camera.up = r.vec3(cam["up"], "camera.up");
     if (cam.contains("yfov_deg")) m.camera.yfov_deg = float(r.number(cam["yfov_deg"], "camera.yfov_deg", 0.01, 179.0));
-    try {
-      camera_frame(m.camera);
-    } catch (const InputError& e) {
-      r.fail("camera", e.what());
+    // A complete camera can be checked now; a partial one once the glTF camera is known.
+    if (m.camera.eye && m.camera.target) {
+      try {
+        camera_frame(resolve_camera(m, nullptr));
+      } catch (const InputError& e) {
+        r.fail("camera", e.what());
+      }
     }
   }
   if (doc.contains("render")) {
@@ -130,6 +141,33 @@ SceneManifest load_scene(const std::string& path) {
     if (ren.contains("exposure_ev")) m.exposure_ev = float(r.number(ren["exposure_ev"], "render.exposure_ev", -64, 64));
   }
   return m;
+}
+
+Camera resolve_camera(const SceneManifest& m, const Scene* scene) {
+  Camera c;  // the paper scene's camera
+  if (scene && scene->camera) {
+    c = *scene->camera;
+  } else if (scene && !scene->positions.empty()) {
+    // Frame the bounding sphere from the front right and above, with a little margin.
+    const glm::vec3 centre = 0.5f * (scene->bounds_min + scene->bounds_max);
+    const float radius = std::max(0.5f * glm::length(scene->bounds_max - scene->bounds_min), 1e-6f);
+    c.yfov_deg = 40.0f;
+    const float distance = 1.1f * radius / std::sin(0.5f * c.yfov_deg * float(M_PI / 180.0));
+    c.eye = centre + distance * glm::normalize(glm::vec3(0.6f, 0.45f, 1.0f));
+    c.target = centre;
+    c.up = glm::vec3(0.0f, 1.0f, 0.0f);
+  }
+  if (m.camera.eye) c.eye = *m.camera.eye;
+  if (m.camera.target) c.target = *m.camera.target;
+  if (m.camera.up) c.up = *m.camera.up;
+  if (m.camera.yfov_deg) c.yfov_deg = *m.camera.yfov_deg;
+  try {
+    camera_frame(c);
+  } catch (const InputError& e) {
+    throw InputError(fmt::format("{}: 'camera': {} (after applying the manifest's camera keys to the {} camera)", m.source,
+                                 e.what(), scene && scene->camera ? "glTF file's" : "default"));
+  }
+  return c;
 }
 
 }  // namespace sgb

@@ -27,15 +27,8 @@ struct SgbRayQuery {
   vec3 origin;
   vec3 direction;
   vec3 inv_direction;
-  // Woop et al.'s shear as three row vectors: for a = v - origin,
-  //   (Ax, Ay, Az) = (dot(a, row_x), dot(a, row_y), dot(a, row_z)),
-  //   row_x = e_kx - Sx e_kz, row_y = e_ky - Sy e_kz, row_z = Sz e_kz.
-  // The rows hold one 1, one shear factor and zeros, so without contraction the dot products round
-  // exactly like the paper's A[kx] - Sx * A[kz] (adding exact zeros changes nothing), without
-  // indexing vectors by a variable (which lavapipe spills to memory).
-  vec3 row_x, row_y, row_z;
-  ivec3 axes;
-  vec3 shear;
+  ivec3 axes;     // kx, ky, kz of the watertight test (kz: the direction's largest axis)
+  vec3 shear;     // Sx, Sy, Sz
   float t_min;
 };
 
@@ -53,15 +46,8 @@ SgbRayQuery sgb_make_ray_query(vec3 origin, vec3 direction, float t_min) {
   int kx = kz == 2 ? 0 : kz + 1;
   int ky = kx == 2 ? 0 : kx + 1;
   if (direction[kz] < 0.0) { int tmp = kx; kx = ky; ky = tmp; }  // keep the winding
-  vec3 ex = vec3(equal(ivec3(kx), ivec3(0, 1, 2)));
-  vec3 ey = vec3(equal(ivec3(ky), ivec3(0, 1, 2)));
-  vec3 ez = vec3(equal(ivec3(kz), ivec3(0, 1, 2)));
-  float dx = dot(direction, ex), dy = dot(direction, ey), dz = dot(direction, ez);
   q.axes = ivec3(kx, ky, kz);
-  q.shear = vec3(dx / dz, dy / dz, 1.0 / dz);
-  q.row_x = ex - (dx / dz) * ez;
-  q.row_y = ey - (dy / dz) * ez;
-  q.row_z = (1.0 / dz) * ez;
+  q.shear = vec3(direction[kx] / direction[kz], direction[ky] / direction[kz], 1.0 / direction[kz]);
   return q;
 }
 

@@ -2,8 +2,8 @@
 #define SGB_SHARED_BVH_H
 // The flat BVH the compute shaders traverse (built on the host by Embree's rtcBuildBVH, see
 // engine/scene/bvh.h), read through RGBA32 uniform texel buffers: on lavapipe a texel fetch
-// loads 16 bytes for 8 invocations at once, much faster than the per-invocation loads of a
-// storage buffer in a loop (measured: engine/scene/bvh.h).
+// loads 16 bytes for 8 invocations at once, faster than a storage buffer's loads inside the
+// traversal loop (measured with bench_rays: 3.3 -> 4.0 Mrays/s for camera rays, procedural scene).
 //
 // Node buffer (usamplerBuffer, RGBA32UI): texels 0 and 1 are the BvhHeader; node i occupies
 // texels 2 + 2i and 3 + 2i. Node 0 is the root. A node is binary and stores both children's boxes

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <filesystem>
@@ -88,10 +89,43 @@ TEST(RenderTool, WritesAnExrWithSettingsAndPassTimes) {
       EXPECT_EQ(j["width"], 64);
       EXPECT_EQ(j["height"], 48);
     }
-    if (a.name == "render:passMs:env-background") has_pass_time = true;
+    if (a.name == "render:passMs:gbuffer") has_pass_time = true;
   }
   EXPECT_TRUE(has_settings);
   EXPECT_TRUE(has_pass_time);
+  // The G-buffer comes along as AOV layers, and the geometry is where the camera looks.
+  for (const char* name : {"R", "A", "P.X", "N.Z", "Ng.Y", "Z", "albedo.G", "triangle_id", "material_id", "bary.V"})
+    EXPECT_NE(std::find(exr.channel_names.begin(), exr.channel_names.end(), name), exr.channel_names.end()) << name;
+  const size_t id = size_t(std::find(exr.channel_names.begin(), exr.channel_names.end(), "triangle_id") - exr.channel_names.begin());
+  ASSERT_LT(id, exr.channel_names.size());
+  EXPECT_GE(exr.image.at(32, 40, uint32_t(id)), 0.0f) << "the floor below the image centre";
+  EXPECT_EQ(exr.image.at(32, 2, uint32_t(id)), -1.0f) << "the sky at the top";
+}
+
+TEST(RenderTool, NoAovsWritesRadianceOnly) {
+  const std::string out = out_dir() + "/paper_no_aovs.exr";
+  fs::remove(out);
+  ToolRun r = run(kRender + " --scene " + SGB_SCENES_DIR + "/paper.json --width 32 --height 24 --no-aovs --out " + out);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  ExrContents exr = read_exr(out);
+  EXPECT_EQ(exr.channel_names, (std::vector<std::string>{"R", "G", "B", "A"}));
+}
+
+TEST(RenderTool, BadGltfInManifestIsNamedAndLeavesNoOutput) {
+  const std::string dir = out_dir() + "/bad_gltf";
+  fs::create_directories(dir);
+  {
+    std::ofstream(dir + "/broken.gltf") << "{ \"asset\": { \"version\": \"2.0\" }, \"meshes\": [ { \"primitives\": [ { \"attributes\": { \"POSITION\": 7 } } ] } ] }";
+    std::ofstream(dir + "/scene.json") << "{ \"gltf\": \"broken.gltf\", \"environment\": { \"file\": \"" << SGB_SCENES_DIR
+                                       << "/kloofendal_overcast_1k.hdr\" } }";
+  }
+  const std::string out = dir + "/never.exr";
+  fs::remove(out);
+  ToolRun r = run(kRender + " --scene " + dir + "/scene.json --out " + out);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("broken.gltf"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("accessor"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(out));
 }
 
 TEST(TimeTool, PrintsPerPassTimesAndWritesJson) {
@@ -100,7 +134,7 @@ TEST(TimeTool, PrintsPerPassTimesAndWritesJson) {
   ToolRun r = run(kTime + " --scene " + SGB_SCENES_DIR + "/paper.json --width 64 --height 48 --frames 3 --warmup 1 --validation --json " +
               json_path);
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_NE(r.output.find("env-background"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("gbuffer"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("fps"), std::string::npos) << r.output;
   std::ifstream f(json_path);
   ASSERT_TRUE(f) << json_path;
@@ -108,7 +142,7 @@ TEST(TimeTool, PrintsPerPassTimesAndWritesJson) {
   ASSERT_TRUE(j["passes"].is_array());
   bool found = false;
   for (const auto& p : j["passes"]) {
-    if (p["name"] == "env-background") {
+    if (p["name"] == "gbuffer") {
       found = true;
       EXPECT_GT(p["gpu_ms"]["median"].get<double>(), 0.0);
       EXPECT_LE(p["gpu_ms"]["min"].get<double>(), p["gpu_ms"]["median"].get<double>());

@@ -1,1 +1,610 @@
+// The host BVH builder (engine/scene/bvh.cpp, layout shaders/shared/bvh.h): the flat tree is
+// walked node by node on the paper scene, the procedural scene and small adversarial soups, and
+// every property the traversal relies on is checked: each triangle is referenced, each leaf box
+// (decoded exactly as the shaders decode it) covers its triangles (with spatial splits: the
+// leaves that reference a triangle cover all of it between them), each inner box covers its
+// children, counts, depth and indices are in range, and the stats say what the tree holds. Also
+// the edge cases (empty scene, one triangle, bad input) and the quantization at a large offset.
 #include <gtest/gtest.h>
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include "core/error.h"
+#include "scene/bvh.h"
+#include "scene/ray_sets.h"
+#include "scene/scene.h"
+
+namespace sgb {
+namespace {
+
+constexpr float kInf = std::numeric_limits<float>::infinity();
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+
+#define EXPECT_CONTAINS(haystack, needle)                                                        \
+  EXPECT_NE(std::string(haystack).find(needle), std::string::npos)                               \
+      << "expected to find \"" << (needle) << "\" in:\n  " << (haystack)
+
+std::string str(glm::vec3 v) { return fmt::format("({:.9g}, {:.9g}, {:.9g})", v.x, v.y, v.z); }
+
+struct Box {
+  glm::vec3 lo{kInf}, hi{-kInf};
+  bool contains(glm::vec3 p) const { return glm::all(glm::lessThanEqual(lo, p)) && glm::all(glm::lessThanEqual(p, hi)); }
+  bool contains(const Box& b) const { return contains(b.lo) && contains(b.hi); }
+  std::string describe() const { return fmt::format("[{}, {}]", str(lo), str(hi)); }
+};
+
+Box decode(const Bvh& bvh, const gpu::BvhChild& c) {
+  Box b;
+  bvh_child_bounds(bvh.header, c, b.lo, b.hi);
+  return b;
+}
+
+// The box the shaders may compute for a child when the compiler does or does not fuse
+// origin + q * scale into one FMA: the smallest box either way (bvh_child_bounds is the plain one).
+Box decode_smallest(const Bvh& bvh, const gpu::BvhChild& c) {
+  const uint32_t q[6] = {c.lo_xy & 0xFFFFu, c.lo_xy >> 16, c.lo_z_hi_x & 0xFFFFu, c.lo_z_hi_x >> 16, c.hi_yz & 0xFFFFu,
+                         c.hi_yz >> 16};
+  Box b;
+  for (int a = 0; a < 3; ++a) {
+    const float o = bvh.header.origin[a], s = bvh.header.scale[a];
+    const float lo_plain = o + float(q[a]) * s, lo_fused = std::fma(float(q[a]), s, o);
+    const float hi_plain = o + float(q[3 + a]) * s, hi_fused = std::fma(float(q[3 + a]), s, o);
+    b.lo[a] = std::max(lo_plain, lo_fused);
+    b.hi[a] = std::min(hi_plain, hi_fused);
+  }
+  return b;
+}
+
+uint32_t scene_id(const gpu::BvhTriangle& t) { return std::bit_cast<uint32_t>(t.v0.w); }
+
+// Points of the triangle: a barycentric grid of order 4 (the vertices, points on every edge, the
+// inside), so that a triangle cut by spatial splits is checked piece by piece, not only at its
+// corners.
+std::vector<glm::vec3> triangle_samples(glm::vec3 a, glm::vec3 b, glm::vec3 c) {
+  std::vector<glm::vec3> out = {a, b, c};
+  constexpr int n = 4;
+  for (int i = 0; i <= n; ++i)
+    for (int j = 0; i + j <= n; ++j) {
+      const int k = n - i - j;
+      if ((i == n) || (j == n) || (k == n)) continue;  // the vertices, exactly, above
+      out.push_back((float(i) * a + float(j) * b + float(k) * c) / float(n));
+    }
+  return out;
+}
+
+// Collects every problem (up to a cap, counting the rest), so that one failure shows them all.
+struct Problems {
+  std::vector<std::string> list;
+  uint64_t count = 0;
+  template <class... Args>
+  void add(fmt::format_string<Args...> f, Args&&... args) {
+    if (count++ < 20) list.push_back(fmt::format(f, std::forward<Args>(args)...));
+  }
+  std::string describe() const {
+    std::string s = fmt::format("{} problems:\n", count);
+    for (const std::string& p : list) s += "  " + p + "\n";
+    if (count > list.size()) s += fmt::format("  ... and {} more\n", count - list.size());
+    return s;
+  }
+};
+
+struct TreeShape {
+  uint32_t leaves = 0, inner_nodes = 0, max_depth = 0;
+};
+
+// Walks the whole tree from the root and checks every property the traversal relies on.
+Problems check_bvh(const Bvh& bvh, std::span<const glm::vec3> positions, std::span<const glm::uvec3> triangles,
+                   const BvhBuildOptions& options, TreeShape* shape_out = nullptr) {
+  Problems p;
+  const bool splits = options.quality == BvhQuality::High;
+  const uint32_t max_leaf = std::min(options.max_leaf_size, SGB_BVH_MAX_LEAF);
+  if (bvh.nodes.empty()) {
+    p.add("no root node");
+    return p;
+  }
+  std::vector<uint8_t> node_seen(bvh.nodes.size(), 0), slot_seen(bvh.triangles.size(), 0);
+  std::vector<std::vector<Box>> leaf_boxes(triangles.size());  // per scene triangle
+  TreeShape shape;
+  node_seen[0] = 1;
+
+  struct Entry {
+    uint32_t node, depth;
+    Box box;  // the node's own box, as its parent stores it (the root: none)
+    bool has_box;
+  };
+  std::vector<Entry> stack = {{0, 1, Box{}, false}};
+  while (!stack.empty()) {
+    const Entry e = stack.back();
+    stack.pop_back();
+    ++shape.inner_nodes;
+    shape.max_depth = std::max(shape.max_depth, e.depth);
+    if (e.depth > SGB_BVH_MAX_DEPTH)
+      p.add("node {} at depth {}, deeper than the traversal stack ({})", e.node, e.depth, SGB_BVH_MAX_DEPTH);
+    const gpu::BvhNode& n = bvh.nodes[e.node];
+    for (int side = 0; side < 2; ++side) {
+      const gpu::BvhChild& c = side == 0 ? n.left : n.right;
+      const char* side_name = side == 0 ? "left" : "right";
+      if (c.ref == SGB_BVH_INVALID) {
+        // Empty children exist only under the root: both in an empty scene, the right one when
+        // the root's left child is a leaf.
+        const bool root_leaf_case = e.node == 0 && side == 1 && n.left.ref != SGB_BVH_INVALID &&
+                                    (n.left.ref >> SGB_BVH_COUNT_SHIFT) > 0;
+        const bool empty_scene = e.node == 0 && triangles.empty();
+        if (!root_leaf_case && !empty_scene) p.add("node {}: the {} child is empty", e.node, side_name);
+        continue;
+      }
+      const Box box = decode(bvh, c);
+      if (!glm::all(glm::lessThanEqual(box.lo, box.hi)))
+        p.add("node {}: the {} child's box {} is inverted", e.node, side_name, box.describe());
+      if (e.has_box && !e.box.contains(box))
+        p.add("node {}: the {} child's box {} pokes out of the node's box {}", e.node, side_name, box.describe(),
+              e.box.describe());
+      const uint32_t index = c.ref & SGB_BVH_INDEX_MASK, count = c.ref >> SGB_BVH_COUNT_SHIFT;
+      if (count == 0) {
+        if (index == 0 || index >= bvh.nodes.size()) {
+          p.add("node {}: the {} child names node {}, outside [1, {})", e.node, side_name, index, bvh.nodes.size());
+          continue;
+        }
+        if (node_seen[index]++) {
+          p.add("node {}: the {} child names node {}, which another parent names too", e.node, side_name, index);
+          continue;
+        }
+        stack.push_back({index, e.depth + 1, box, true});
+        continue;
+      }
+      // A leaf.
+      ++shape.leaves;
+      shape.max_depth = std::max(shape.max_depth, e.depth + 1);
+      if (count > max_leaf)
+        p.add("node {}: the {} leaf holds {} triangles, more than {}", e.node, side_name, count, max_leaf);
+      if (uint64_t(index) + count > bvh.triangles.size()) {
+        p.add("node {}: the {} leaf's triangles [{}, {}) run past the {} in the buffer", e.node, side_name, index,
+              uint64_t(index) + count, bvh.triangles.size());
+        continue;
+      }
+      for (uint32_t slot = index; slot < index + count; ++slot) {
+        if (slot_seen[slot]++) p.add("triangle slot {} belongs to two leaves", slot);
+        const gpu::BvhTriangle& t = bvh.triangles[slot];
+        const uint32_t id = scene_id(t);
+        if (id >= triangles.size()) {
+          p.add("triangle slot {} names scene triangle {}, past the {} triangles", slot, id, triangles.size());
+          continue;
+        }
+        const glm::vec3 v[3] = {positions[triangles[id].x], positions[triangles[id].y], positions[triangles[id].z]};
+        const glm::vec3 stored[3] = {glm::vec3(t.v0), glm::vec3(t.v1), glm::vec3(t.v2)};
+        for (int k = 0; k < 3; ++k)
+          if (std::memcmp(&v[k], &stored[k], sizeof(glm::vec3)) != 0)
+            p.add("triangle slot {} (scene triangle {}): vertex {} is {}, the scene has {}", slot, id, k, str(stored[k]),
+                  str(v[k]));
+        if (t.v1.w != 0.0f || t.v2.w != 0.0f) p.add("triangle slot {}: the v1.w / v2.w padding is not zero", slot);
+        // Without spatial splits a leaf holds whole triangles: its box covers all three vertices.
+        if (!splits)
+          for (int k = 0; k < 3; ++k)
+            if (!box.contains(v[k]))
+              p.add("node {}: the {} leaf's box {} misses vertex {} {} of its triangle {}", e.node, side_name,
+                    box.describe(), k, str(v[k]), id);
+        leaf_boxes[id].push_back(box);
+      }
+    }
+  }
+
+  for (size_t i = 0; i < bvh.nodes.size(); ++i)
+    if (!node_seen[i]) p.add("node {} is not reachable from the root", i);
+  for (size_t i = 0; i < bvh.triangles.size(); ++i)
+    if (!slot_seen[i]) p.add("triangle slot {} is in no leaf", i);
+  for (size_t id = 0; id < triangles.size(); ++id) {
+    const std::vector<Box>& boxes = leaf_boxes[id];
+    if (boxes.empty()) {
+      p.add("scene triangle {} is in no leaf", id);
+      continue;
+    }
+    if (!splits && boxes.size() != 1) p.add("scene triangle {} is in {} leaves without spatial splits", id, boxes.size());
+    // With spatial splits each leaf covers a piece of the triangle; every point of the triangle
+    // must be in one of them.
+    const glm::uvec3 t = triangles[id];
+    for (const glm::vec3& s : triangle_samples(positions[t.x], positions[t.y], positions[t.z]))
+      if (std::none_of(boxes.begin(), boxes.end(), [&](const Box& b) { return b.contains(s); }))
+        p.add("point {} of scene triangle {} is in none of the {} leaf boxes that reference it", str(s), id, boxes.size());
+  }
+
+  // The stats say what the tree holds.
+  const BvhStats& st = bvh.stats;
+  if (st.node_count != bvh.nodes.size()) p.add("stats.node_count {} != {} nodes", st.node_count, bvh.nodes.size());
+  if (st.triangle_references != bvh.triangles.size())
+    p.add("stats.triangle_references {} != {} triangles in the buffer", st.triangle_references, bvh.triangles.size());
+  if (st.leaf_count != shape.leaves) p.add("stats.leaf_count {} != {} leaves in the tree", st.leaf_count, shape.leaves);
+  if (st.max_depth != shape.max_depth) p.add("stats.max_depth {} != {} measured", st.max_depth, shape.max_depth);
+  if (!(st.sah_cost > 0.0 && std::isfinite(st.sah_cost)))
+    p.add("stats.sah_cost {} is not positive and finite", st.sah_cost);
+  if (!(st.build_ms >= 0.0 && std::isfinite(st.build_ms))) p.add("stats.build_ms {} is not a duration", st.build_ms);
+  if (!triangles.empty() && st.sah_cost < options.traversal_cost)
+    p.add("stats.sah_cost {} is below the root's own step ({})", st.sah_cost, options.traversal_cost);
+
+  // The scene bounds and the grid.
+  if (!triangles.empty()) {
+    Box scene;
+    for (const glm::uvec3& t : triangles)
+      for (int k = 0; k < 3; ++k) {
+        scene.lo = glm::min(scene.lo, positions[t[k]]);
+        scene.hi = glm::max(scene.hi, positions[t[k]]);
+      }
+    if (bvh.bounds_min != scene.lo || bvh.bounds_max != scene.hi)
+      p.add("bounds [{}, {}], the triangles span {}", str(bvh.bounds_min), str(bvh.bounds_max), scene.describe());
+    if (glm::vec3(bvh.header.origin) != scene.lo)
+      p.add("grid origin {} is not the scene's minimum {}", str(glm::vec3(bvh.header.origin)), str(scene.lo));
+  }
+  for (int a = 0; a < 3; ++a)
+    if (!(bvh.header.scale[a] > 0.0f && std::isfinite(bvh.header.scale[a])))
+      p.add("grid step {} on axis {} is not positive and finite", bvh.header.scale[a], a);
+  if (bvh.header.origin.w != 0.0f || bvh.header.scale.w != 0.0f) p.add("the header's w components are not zero");
+
+  // The texel buffer is the header, then the nodes, byte for byte.
+  const std::vector<uint32_t> texels = bvh_node_texels(bvh);
+  if (texels.size() != 8 + 8 * bvh.nodes.size())
+    p.add("bvh_node_texels: {} words, expected {}", texels.size(), 8 + 8 * bvh.nodes.size());
+  else if (std::memcmp(texels.data(), &bvh.header, 32) != 0 ||
+           std::memcmp(texels.data() + 8, bvh.nodes.data(), bvh.nodes.size() * sizeof(gpu::BvhNode)) != 0)
+    p.add("bvh_node_texels: the words differ from the header and nodes");
+
+  if (shape_out) *shape_out = shape;
+  return p;
+}
+
+void build_and_check(std::span<const glm::vec3> positions, std::span<const glm::uvec3> triangles,
+                     const BvhBuildOptions& options, const char* what) {
+  SCOPED_TRACE(fmt::format("{}, quality {}, leaves of up to {}", what, int(options.quality), options.max_leaf_size));
+  const Bvh bvh = build_bvh(positions, triangles, options);
+  TreeShape shape;
+  const Problems p = check_bvh(bvh, positions, triangles, options, &shape);
+  EXPECT_EQ(p.count, 0u) << p.describe();
+  if (options.quality == BvhQuality::High) {
+    EXPECT_GE(bvh.triangles.size(), triangles.size());
+    EXPECT_LE(double(bvh.triangles.size()), double(triangles.size()) * options.split_capacity + 0.5);
+  } else {
+    EXPECT_EQ(bvh.triangles.size(), triangles.size());
+  }
+  std::cout << fmt::format("  {} (quality {}, leaf <= {}): {} triangles, {} nodes, {} leaves, {} references, depth {}, "
+                           "SAH cost {:.2f}, {:.1f} ms\n",
+                           what, int(options.quality), options.max_leaf_size, triangles.size(), bvh.stats.node_count,
+                           bvh.stats.leaf_count, bvh.stats.triangle_references, bvh.stats.max_depth, bvh.stats.sah_cost,
+                           bvh.stats.build_ms);
+}
+
+const Scene& paper_scene() {
+  static const Scene scene = load_gltf(std::string(SGB_SCENES_DIR) + "/paper_scene.glb");
+  return scene;
+}
+
+BvhBuildOptions options(BvhQuality quality, uint32_t max_leaf = 4) {
+  BvhBuildOptions o;
+  o.quality = quality;
+  o.max_leaf_size = max_leaf;
+  return o;
+}
+
+// ---- Real scenes -------------------------------------------------------------------------------
+
+TEST(BvhBuild, PaperSceneHighQualityCoversEveryTriangle) {
+  const Scene& s = paper_scene();
+  ASSERT_GT(s.triangles.size(), 1000u);
+  build_and_check(s.positions, s.triangles, options(BvhQuality::High), "paper scene");
+}
+
+TEST(BvhBuild, PaperSceneMediumQualityLeafBoxesHoldWholeTriangles) {
+  const Scene& s = paper_scene();
+  build_and_check(s.positions, s.triangles, options(BvhQuality::Medium), "paper scene");
+}
+
+TEST(BvhBuild, PaperSceneLowQuality) {
+  const Scene& s = paper_scene();
+  build_and_check(s.positions, s.triangles, options(BvhQuality::Low), "paper scene");
+}
+
+TEST(BvhBuild, ProceduralSceneAllQualitiesAndLeafSizes) {
+  const raysets::TriangleSoup s = raysets::procedural_scene();
+  for (BvhQuality q : {BvhQuality::Low, BvhQuality::Medium, BvhQuality::High})
+    for (uint32_t leaf : {1u, 4u, SGB_BVH_MAX_LEAF})
+      build_and_check(s.positions, s.triangles, options(q, leaf), "procedural scene");
+}
+
+TEST(BvhBuild, LeafSizeAboveTheLayoutsLimitIsClamped) {
+  const raysets::TriangleSoup s = raysets::procedural_scene(16);
+  BvhBuildOptions o = options(BvhQuality::Medium, 64);
+  const Bvh bvh = build_bvh(s.positions, s.triangles, o);
+  o.max_leaf_size = SGB_BVH_MAX_LEAF;  // what the checker must hold the tree to
+  const Problems p = check_bvh(bvh, s.positions, s.triangles, o);
+  EXPECT_EQ(p.count, 0u) << p.describe();
+}
+
+// The checker above is only worth something if it fails on broken trees: each of these
+// corruptions of a good tree must be reported.
+TEST(BvhBuild, CheckerReportsBrokenTrees) {
+  const raysets::TriangleSoup s = raysets::procedural_scene(16);
+  for (BvhQuality q : {BvhQuality::Medium, BvhQuality::High}) {
+    const BvhBuildOptions o = options(q);
+    const Bvh good = build_bvh(s.positions, s.triangles, o);
+    ASSERT_EQ(check_bvh(good, s.positions, s.triangles, o).count, 0u);
+    // The first leaf child in the node array, and an inner one.
+    auto find = [](Bvh& b, bool leaf) -> gpu::BvhChild* {
+      for (gpu::BvhNode& n : b.nodes)
+        for (gpu::BvhChild* c : {&n.left, &n.right})
+          if (c->ref != SGB_BVH_INVALID && ((c->ref >> SGB_BVH_COUNT_SHIFT) > 0) == leaf &&
+              (!leaf || (c->ref >> SGB_BVH_COUNT_SHIFT) >= 2))
+            return c;
+      return nullptr;
+    };
+    struct Corruption {
+      const char* what;
+      void (*apply)(Bvh&, gpu::BvhChild* leaf, gpu::BvhChild* inner);
+    };
+    const Corruption corruptions[] = {
+        {"a leaf box collapsed onto its low corner",
+         [](Bvh&, gpu::BvhChild* l, gpu::BvhChild*) {
+           l->lo_z_hi_x = (l->lo_z_hi_x & 0xFFFFu) | (l->lo_xy & 0xFFFFu) << 16;
+           l->hi_yz = (l->lo_xy >> 16) | (l->lo_z_hi_x & 0xFFFFu) << 16;
+         }},
+        {"an inner box collapsed onto its low corner",
+         [](Bvh&, gpu::BvhChild*, gpu::BvhChild* i) {
+           i->lo_z_hi_x = (i->lo_z_hi_x & 0xFFFFu) | (i->lo_xy & 0xFFFFu) << 16;
+           i->hi_yz = (i->lo_xy >> 16) | (i->lo_z_hi_x & 0xFFFFu) << 16;
+         }},
+        {"a leaf one triangle shorter",
+         [](Bvh&, gpu::BvhChild* l, gpu::BvhChild*) { l->ref -= 1u << SGB_BVH_COUNT_SHIFT; }},
+        {"a leaf turned into a node reference",
+         [](Bvh&, gpu::BvhChild* l, gpu::BvhChild*) { l->ref &= SGB_BVH_INDEX_MASK; }},
+        {"an inner child emptied", [](Bvh&, gpu::BvhChild*, gpu::BvhChild* i) { i->ref = SGB_BVH_INVALID; }},
+        {"an inner child pointing past the nodes",
+         [](Bvh& b, gpu::BvhChild*, gpu::BvhChild* i) { i->ref = uint32_t(b.nodes.size()); }},
+        {"a triangle's id changed",
+         [](Bvh& b, gpu::BvhChild* l, gpu::BvhChild*) {
+           gpu::BvhTriangle& t = b.triangles[l->ref & SGB_BVH_INDEX_MASK];
+           t.v0.w = std::bit_cast<float>(scene_id(t) ^ 1u);
+         }},
+        {"a vertex moved",
+         [](Bvh& b, gpu::BvhChild* l, gpu::BvhChild*) { b.triangles[l->ref & SGB_BVH_INDEX_MASK].v1.x += 1e-3f; }},
+        {"stats.max_depth off by one", [](Bvh& b, gpu::BvhChild*, gpu::BvhChild*) { b.stats.max_depth += 1; }},
+        {"stats.leaf_count off by one", [](Bvh& b, gpu::BvhChild*, gpu::BvhChild*) { b.stats.leaf_count += 1; }},
+        {"the grid origin moved by 2.5 steps",
+         [](Bvh& b, gpu::BvhChild*, gpu::BvhChild*) { b.header.origin.x += b.header.scale.x * 2.5f; }},
+    };
+    for (const Corruption& c : corruptions) {
+      SCOPED_TRACE(fmt::format("quality {}: {}", int(q), c.what));
+      Bvh bad = good;
+      gpu::BvhChild *leaf = find(bad, true), *inner = find(bad, false);
+      ASSERT_TRUE(leaf && inner);
+      c.apply(bad, leaf, inner);
+      EXPECT_GT(check_bvh(bad, s.positions, s.triangles, o).count, 0u);
+    }
+  }
+}
+
+// ---- Adversarial soups -------------------------------------------------------------------------
+
+TEST(BvhBuild, CoincidentAndDegenerateTriangles) {
+  // 1000 copies of one triangle (no split separates them), 200 zero-area triangles (all three
+  // vertices the same point, and collinear ones) and a few ordinary ones.
+  std::vector<glm::vec3> pos = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0.5f, 0.5f, 0.5f}, {2, 2, 2}, {3, 3, 3}, {4, 4, 4}};
+  std::vector<glm::uvec3> tris;
+  for (int i = 0; i < 1000; ++i) tris.push_back({0, 1, 2});
+  for (int i = 0; i < 100; ++i) tris.push_back({3, 3, 3});
+  for (int i = 0; i < 100; ++i) tris.push_back({4, 5, 6});
+  tris.push_back({0, 4, 2});
+  tris.push_back({1, 6, 3});
+  for (BvhQuality q : {BvhQuality::Medium, BvhQuality::High}) build_and_check(pos, tris, options(q), "coincident soup");
+}
+
+TEST(BvhBuild, FlatSceneWithAZeroExtentAxis) {
+  // A floor grid only: the scene's extent along y is zero, the grid step there must stay usable.
+  std::vector<glm::vec3> pos;
+  std::vector<glm::uvec3> tris;
+  const uint32_t n = 40;
+  for (uint32_t z = 0; z <= n; ++z)
+    for (uint32_t x = 0; x <= n; ++x) pos.push_back({float(x) * 0.1f - 2.0f, 0.25f, float(z) * 0.07f + 1.0f});
+  for (uint32_t z = 0; z < n; ++z)
+    for (uint32_t x = 0; x < n; ++x) {
+      const uint32_t a = z * (n + 1) + x;
+      tris.push_back({a, a + n + 1, a + n + 2});
+      tris.push_back({a, a + n + 2, a + 1});
+    }
+  for (BvhQuality q : {BvhQuality::Medium, BvhQuality::High}) build_and_check(pos, tris, options(q), "flat grid");
+}
+
+TEST(BvhBuild, RandomSoupsOfEveryFewTriangleCount) {
+  // 1 to 40 triangles: the counts where the root may be a leaf, or one split away from one.
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  for (uint32_t count = 1; count <= 40; ++count) {
+    std::vector<glm::vec3> pos;
+    std::vector<glm::uvec3> tris;
+    for (uint32_t i = 0; i < count; ++i) {
+      const glm::vec3 c(u(rng) * 3.0f, u(rng) * 3.0f, u(rng) * 3.0f);
+      for (int k = 0; k < 3; ++k) pos.push_back(c + glm::vec3(u(rng), u(rng), u(rng)));
+      tris.push_back({3 * i, 3 * i + 1, 3 * i + 2});
+    }
+    for (BvhQuality q : {BvhQuality::Medium, BvhQuality::High}) {
+      SCOPED_TRACE(fmt::format("{} random triangles", count));
+      const BvhBuildOptions o = options(q);
+      const Bvh bvh = build_bvh(pos, tris, o);
+      const Problems p = check_bvh(bvh, pos, tris, o);
+      EXPECT_EQ(p.count, 0u) << p.describe();
+    }
+  }
+}
+
+// ---- Edge cases --------------------------------------------------------------------------------
+
+TEST(BvhBuild, EmptySceneGivesARootWithTwoEmptyChildren) {
+  for (size_t position_count : {0u, 3u}) {
+    SCOPED_TRACE(fmt::format("{} positions, no triangles", position_count));
+    const std::vector<glm::vec3> pos(position_count, glm::vec3(1.0f));
+    const Bvh bvh = build_bvh(pos, std::span<const glm::uvec3>{});
+    ASSERT_EQ(bvh.nodes.size(), 1u);
+    EXPECT_EQ(bvh.nodes[0].left.ref, SGB_BVH_INVALID);
+    EXPECT_EQ(bvh.nodes[0].right.ref, SGB_BVH_INVALID);
+    EXPECT_TRUE(bvh.triangles.empty());
+    EXPECT_EQ(bvh.stats.node_count, 1u);
+    EXPECT_EQ(bvh.stats.leaf_count, 0u);
+    EXPECT_EQ(bvh.stats.triangle_references, 0u);
+    EXPECT_LE(bvh.stats.max_depth, 1u);
+    // The grid is still well defined (the shaders decode the empty children's boxes too).
+    for (int a = 0; a < 3; ++a) {
+      EXPECT_TRUE(std::isfinite(bvh.header.origin[a]));
+      EXPECT_GT(bvh.header.scale[a], 0.0f);
+    }
+    EXPECT_EQ(bvh_node_texels(bvh).size(), 16u);
+  }
+}
+
+TEST(BvhBuild, SingleTriangleIsALeafUnderTheRoot) {
+  const std::vector<glm::vec3> pos = {{1.0f, 2.0f, 3.0f}, {1.5f, 2.0f, 3.0f}, {1.0f, 2.5f, 3.25f}};
+  const std::vector<glm::uvec3> tris = {{0, 1, 2}};
+  for (BvhQuality q : {BvhQuality::Low, BvhQuality::Medium, BvhQuality::High}) {
+    SCOPED_TRACE(fmt::format("quality {}", int(q)));
+    const BvhBuildOptions o = options(q);
+    const Bvh bvh = build_bvh(pos, tris, o);
+    ASSERT_EQ(bvh.nodes.size(), 1u);
+    const gpu::BvhNode& root = bvh.nodes[0];
+    EXPECT_EQ(root.left.ref, 0u | 1u << SGB_BVH_COUNT_SHIFT) << "left: the leaf, first triangle 0, count 1";
+    EXPECT_EQ(root.right.ref, SGB_BVH_INVALID);
+    ASSERT_EQ(bvh.triangles.size(), 1u);
+    EXPECT_EQ(scene_id(bvh.triangles[0]), 0u);
+    const Box box = decode_smallest(bvh, root.left);
+    for (const glm::vec3& v : pos) EXPECT_TRUE(box.contains(v)) << str(v) << " outside " << box.describe();
+    EXPECT_EQ(bvh.stats.leaf_count, 1u);
+    EXPECT_EQ(bvh.stats.max_depth, 2u);
+    const Problems p = check_bvh(bvh, pos, tris, o);
+    EXPECT_EQ(p.count, 0u) << p.describe();
+  }
+}
+
+template <class E, class F>
+std::string thrown_message(F&& f) {
+  try {
+    f();
+  } catch (const E& e) {
+    return e.what();
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "expected the other exception type, got: " << e.what();
+    return {};
+  }
+  ADD_FAILURE() << "expected an exception, none was thrown";
+  return {};
+}
+
+TEST(BvhBuild, NonFinitePositionsAreInputErrorsNamingThePosition) {
+  const std::vector<glm::uvec3> tris = {{0, 1, 2}, {1, 2, 3}};
+  const float bad_values[] = {kNaN, kInf, -kInf};
+  for (int axis = 0; axis < 3; ++axis)
+    for (float bad : bad_values) {
+      std::vector<glm::vec3> pos = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 1, 0}};
+      pos[2][axis] = bad;
+      SCOPED_TRACE(fmt::format("position 2 axis {} = {}", axis, bad));
+      const std::string msg = thrown_message<InputError>([&] { build_bvh(pos, tris); });
+      EXPECT_CONTAINS(msg, "position 2");
+      EXPECT_CONTAINS(msg, "not finite");
+    }
+}
+
+TEST(BvhBuild, OutOfRangeIndicesAreInputErrorsNamingTheTriangle) {
+  const std::vector<glm::vec3> pos = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 1, 0}};
+  for (int k = 0; k < 3; ++k) {
+    std::vector<glm::uvec3> tris = {{0, 1, 2}, {1, 2, 3}, {0, 2, 3}};
+    tris[1][k] = 4;  // one past the end
+    SCOPED_TRACE(fmt::format("triangle 1 index {} = 4", k));
+    const std::string msg = thrown_message<InputError>([&] { build_bvh(pos, tris); });
+    EXPECT_CONTAINS(msg, "triangle 1");
+    EXPECT_CONTAINS(msg, "vertex 4");
+    EXPECT_CONTAINS(msg, "4 positions");
+  }
+  const std::vector<glm::uvec3> huge = {{0, 1, 0xFFFFFFFFu}};
+  EXPECT_CONTAINS(thrown_message<InputError>([&] { build_bvh(pos, huge); }), "triangle 0");
+}
+
+// ---- Quantization ------------------------------------------------------------------------------
+
+float ulp(float v) {
+  const float a = std::fabs(v);
+  return std::nextafter(a, kInf) - a;
+}
+
+// Random boxes (one triangle spanning each, one triangle per leaf, so each leaf's box is exactly
+// one known box) in a scene whose grid origin is far from zero, (1000, -500, 2): the decoded boxes,
+// with or without FMA, must hold their triangles, and stay within a few grid steps of them (a grid
+// that always answered the scene's bounds would never shrink either). Two hazards: a grid step
+// below the float spacing of the coordinates (extent 1 at x = 1000), and coordinates near zero on
+// a grid that starts at y = -500, where origin + q * scale rounds to the spacing of 500, far
+// coarser than that of the coordinate itself (the last case: a quantizer without its outward step
+// fails there).
+TEST(BvhQuantization, DecodedBoxesNeverShrinkAtALargeOffset) {
+  const glm::vec3 offset(1000.0f, -500.0f, 2.0f);
+  struct Case {
+    glm::vec3 extent;                // the scene: [offset, offset + extent]
+    glm::vec3 cluster_lo, cluster_hi;  // where the boxes are
+  };
+  const Case cases[] = {
+      {glm::vec3(1.0f), offset, offset + glm::vec3(1.0f)},
+      {glm::vec3(37.0f), offset, offset + glm::vec3(37.0f)},
+      {glm::vec3(4000.0f), offset, offset + glm::vec3(4000.0f)},
+      {glm::vec3(3.0f, 501.0f, 3.0f), glm::vec3(1000.0f, -0.5f, 2.0f), glm::vec3(1003.0f, 0.5f, 5.0f)},
+  };
+  for (const Case& cs : cases) {
+    SCOPED_TRACE(fmt::format("scene [{}, {}], boxes in [{}, {}]", str(offset), str(offset + cs.extent), str(cs.cluster_lo),
+                             str(cs.cluster_hi)));
+    std::mt19937 rng(uint32_t(cs.extent.y * 10.0f + cs.cluster_lo.y));
+    std::uniform_real_distribution<float> u(0.0f, 1.0f);
+    // The first triangle spans the whole scene (it fixes the grid); the others are random boxes,
+    // sizes from the float spacing up to the cluster's size.
+    std::vector<glm::vec3> pos = {offset, offset + cs.extent, glm::vec3(offset.x, offset.y + cs.extent.y, offset.z)};
+    std::vector<glm::uvec3> tris = {{0, 1, 2}};
+    const glm::vec3 cluster = cs.cluster_hi - cs.cluster_lo;
+    for (uint32_t i = 1; i < 4000; ++i) {
+      const float size = std::pow(10.0f, -6.0f * u(rng));
+      glm::vec3 lo, hi;
+      for (int a = 0; a < 3; ++a) {
+        lo[a] = cs.cluster_lo[a] + u(rng) * cluster[a];
+        hi[a] = std::min(lo[a] + size * cluster[a] * u(rng), cs.cluster_hi[a]);
+      }
+      // v0 = lo, v1 = hi, v2 between: the triangle's bounding box is exactly [lo, hi].
+      pos.push_back(lo);
+      pos.push_back(hi);
+      pos.push_back(glm::vec3(lo.x, hi.y, 0.5f * (lo.z + hi.z)));
+      tris.push_back({3 * i, 3 * i + 1, 3 * i + 2});
+    }
+    const BvhBuildOptions o = options(BvhQuality::Medium, 1);
+    const Bvh bvh = build_bvh(pos, tris, o);
+    const Problems tree = check_bvh(bvh, pos, tris, o);
+    EXPECT_EQ(tree.count, 0u) << tree.describe();
+
+    Problems p;
+    for (const gpu::BvhNode& n : bvh.nodes)
+      for (const gpu::BvhChild* c : {&n.left, &n.right}) {
+        if (c->ref == SGB_BVH_INVALID || (c->ref >> SGB_BVH_COUNT_SHIFT) == 0) continue;
+        const uint32_t id = scene_id(bvh.triangles[c->ref & SGB_BVH_INDEX_MASK]);
+        const glm::vec3 lo = pos[3 * id], hi = pos[3 * id + 1];
+        const Box small = decode_smallest(bvh, *c), plain = decode(bvh, *c);
+        for (int a = 0; a < 3; ++a) {
+          if (small.lo[a] > lo[a] || small.hi[a] < hi[a])
+            p.add("triangle {} axis {}: [{:.9g}, {:.9g}] decodes to [{:.9g}, {:.9g}] (with or without FMA)", id, a, lo[a],
+                  hi[a], small.lo[a], small.hi[a]);
+          const float s = bvh.header.scale[a];
+          const float slack_lo = lo[a] - plain.lo[a], slack_hi = plain.hi[a] - hi[a];
+          if (slack_lo > 3.0f * s + 2.0f * ulp(lo[a]) || slack_hi > 3.0f * s + 2.0f * ulp(hi[a]))
+            p.add("triangle {} axis {}: [{:.9g}, {:.9g}] decodes to [{:.9g}, {:.9g}], looser than 3 grid steps of {:.3g}",
+                  id, a, lo[a], hi[a], plain.lo[a], plain.hi[a], s);
+        }
+      }
+    EXPECT_EQ(p.count, 0u) << p.describe();
+  }
+}
+
+}  // namespace
+}  // namespace sgb

@@ -1,0 +1,47 @@
+#include "frame/device_scene.h"
+
+#include "shared/gbuffer.h"
+
+namespace sgb {
+
+using namespace graph;
+
+DeviceScene::DeviceScene(GraphExecutor& executor, const Scene& scene, const Bvh& bvh)
+    : triangle_count_(uint32_t(scene.triangles.size())) {
+  const std::vector<uint32_t> node_texels = bvh_node_texels(bvh);
+  bvh_nodes_ = passes::PersistentBuffer::upload(executor, "bvh-nodes", node_texels.data(), node_texels.size() * 4,
+                                                VK_FORMAT_R32G32B32A32_UINT);
+  bvh_triangles_ = passes::PersistentBuffer::upload(executor, "bvh-triangles", bvh.triangles.data(),
+                                                    bvh.triangles.size() * sizeof(gpu::BvhTriangle),
+                                                    VK_FORMAT_R32G32B32A32_SFLOAT);
+  std::vector<gpu::SceneVertex> vertices(scene.positions.size());
+  for (size_t i = 0; i < vertices.size(); ++i)
+    vertices[i] = {glm::vec4(scene.positions[i], 1.0f), glm::vec4(scene.normals[i], 0.0f)};
+  std::vector<gpu::SceneTriangle> triangles(scene.triangles.size());
+  for (size_t i = 0; i < triangles.size(); ++i) triangles[i] = {glm::uvec4(scene.triangles[i], scene.triangle_materials[i])};
+  std::vector<gpu::SceneMaterial> materials(scene.materials.size());
+  for (size_t i = 0; i < materials.size(); ++i) {
+    const Material& m = scene.materials[i];
+    materials[i] = {glm::vec4(m.base_color, m.roughness), glm::vec4(m.emission, m.metallic)};
+  }
+  vertices_ = passes::PersistentBuffer::upload(executor, "scene-vertices", vertices.data(), vertices.size() * sizeof(vertices[0]));
+  triangles_ =
+      passes::PersistentBuffer::upload(executor, "scene-triangles", triangles.data(), triangles.size() * sizeof(triangles[0]));
+  materials_ =
+      passes::PersistentBuffer::upload(executor, "scene-materials", materials.data(), materials.size() * sizeof(materials[0]));
+}
+
+DeviceSceneHandles DeviceScene::import(Graph& g) const {
+  DeviceSceneHandles h;
+  h.bvh_nodes = bvh_nodes_->import(g);
+  h.bvh_triangles = bvh_triangles_->import(g);
+  h.vertices = vertices_->import(g);
+  h.triangles = triangles_->import(g);
+  h.materials = materials_->import(g);
+  h.bvh_node_view = bvh_nodes_->texel_view();
+  h.bvh_triangle_view = bvh_triangles_->texel_view();
+  h.triangle_count = triangle_count_;
+  return h;
+}
+
+}  // namespace sgb

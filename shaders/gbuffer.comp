@@ -1,0 +1,75 @@
+#version 460
+// gbuffer: primary visibility. One camera ray per pixel (through the pixel centre) traced through
+// the BVH; hits record position, normals, depth, triangle, barycentrics and material, misses the
+// environment background (so no separate background pass runs when there is geometry).
+#extension GL_GOOGLE_include_directive : require
+
+#include "shared/gbuffer.h"
+#include "lib/environment.glsl"
+
+layout(local_size_x = SGB_GBUFFER_GROUP_X, local_size_y = SGB_GBUFFER_GROUP_Y) in;
+
+layout(binding = SGB_GBUFFER_BINDING_NODES) uniform usamplerBuffer bvh_node_texels;
+layout(binding = SGB_GBUFFER_BINDING_TRIANGLES) uniform samplerBuffer bvh_triangle_texels;
+layout(std430, binding = SGB_GBUFFER_BINDING_VERTICES) readonly buffer Vertices { SceneVertex vertices[]; };
+layout(std430, binding = SGB_GBUFFER_BINDING_INDICES) readonly buffer Indices { SceneTriangle scene_triangles[]; };
+layout(std430, binding = SGB_GBUFFER_BINDING_MATERIALS) readonly buffer Materials { SceneMaterial materials[]; };
+layout(std430, binding = SGB_GBUFFER_BINDING_ENV) readonly buffer EnvTexels { float env_texels[]; };
+layout(std430, binding = SGB_GBUFFER_BINDING_OUT) writeonly buffer GBuffer { GBufferTexel gbuffer[]; };
+layout(binding = SGB_GBUFFER_BINDING_RADIANCE, rgba32f) uniform writeonly image2D out_radiance;
+layout(push_constant, std430) uniform Params { GBufferParams params; };
+
+#define SGB_BVH_GROUP_SIZE (SGB_GBUFFER_GROUP_X * SGB_GBUFFER_GROUP_Y)
+#include "lib/bvh.glsl"
+
+void main() {
+  uvec2 pixel = gl_GlobalInvocationID.xy;
+  if (pixel.x >= params.width || pixel.y >= params.height) return;
+  uint index = pixel.y * params.width + pixel.x;
+
+  // The same ray as env-background's, so a miss shows exactly the background.
+  vec2 ndc = (vec2(pixel) + 0.5) / vec2(params.width, params.height) * 2.0 - 1.0;
+  vec3 d = normalize(params.forward.xyz + ndc.x * params.right.xyz - ndc.y * params.up.xyz);
+
+  uint tri = SGB_BVH_INVALID;
+  vec2 uv = vec2(0.0);
+  if (params.triangle_count > 0u) {
+    SgbRayQuery q = sgb_make_ray_query(params.eye.xyz, d, 0.0);
+    float t = 1.0 / 0.0;
+    tri = sgb_trace(q, t, uv, SGB_BVH_INVALID, false);
+  }
+
+  GBufferTexel texel;
+  if (tri == SGB_BVH_INVALID) {
+    float c = params.env_rotation_cos, s = params.env_rotation_sin;
+    vec3 d_env = vec3(c * d.x - s * d.z, d.y, s * d.x + c * d.z);
+    vec3 radiance;
+    SGB_ENV_BILINEAR(radiance, env_texels, params.env_width, params.env_height, sgb_equirect_uv(d_env));
+    imageStore(out_radiance, ivec2(pixel), vec4(radiance * params.env_intensity, 1.0));
+    texel.position_depth = vec4(0.0);
+    texel.shading_normal = vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID));
+    texel.geometric_normal = vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID));
+    texel.barycentrics = vec4(0.0);
+  } else {
+    SceneTriangle st = scene_triangles[tri];
+    SceneVertex a = vertices[st.indices.x], b = vertices[st.indices.y], c = vertices[st.indices.z];
+    float w = 1.0 - uv.x - uv.y;
+    // Interpolated, not eye + t d: the position lies on the triangle to float precision, which
+    // is what rays leaving the surface need.
+    vec3 p = w * a.position.xyz + uv.x * b.position.xyz + uv.y * c.position.xyz;
+    vec3 ng = normalize(cross(b.position.xyz - a.position.xyz, c.position.xyz - a.position.xyz));
+    vec3 ns = w * a.normal.xyz + uv.x * b.normal.xyz + uv.y * c.normal.xyz;
+    float ns_len = length(ns);
+    ns = ns_len > 0.0 ? ns / ns_len : ng;
+    if (dot(ng, d) > 0.0) {
+      ng = -ng;
+      ns = -ns;
+    }
+    imageStore(out_radiance, ivec2(pixel), vec4(0.0, 0.0, 0.0, 1.0));
+    texel.position_depth = vec4(p, dot(p - params.eye.xyz, params.forward.xyz));
+    texel.shading_normal = vec4(ns, uintBitsToFloat(st.indices.w));
+    texel.geometric_normal = vec4(ng, uintBitsToFloat(tri));
+    texel.barycentrics = vec4(uv, 0.0, 0.0);
+  }
+  gbuffer[index] = texel;
+}
