@@ -5,6 +5,7 @@
 #extension GL_GOOGLE_include_directive : require
 
 #include "shared/gbuffer.h"
+#include "lib/camera.glsl"
 #include "lib/environment.glsl"
 
 layout(local_size_x = SGB_GBUFFER_GROUP_X, local_size_y = SGB_GBUFFER_GROUP_Y) in;
@@ -28,24 +29,21 @@ void main() {
   uint index = pixel.y * params.width + pixel.x;
 
   // The same ray as env-background's, so a miss shows exactly the background.
-  vec2 ndc = (vec2(pixel) + 0.5) / vec2(params.width, params.height) * 2.0 - 1.0;
-  vec3 d = normalize(params.forward.xyz + ndc.x * params.right.xyz - ndc.y * params.up.xyz);
+  vec3 d = sgb_camera_direction(params.camera, pixel, params.width, params.height);
 
   uint tri = SGB_BVH_INVALID;
   vec2 uv = vec2(0.0);
   if (params.triangle_count > 0u) {
-    SgbRayQuery q = sgb_make_ray_query(params.eye.xyz, d, 0.0);
+    SgbRayQuery q = sgb_make_ray_query(params.camera.eye.xyz, d, 0.0);
     float t = 1.0 / 0.0;
     tri = sgb_trace(q, t, uv, SGB_BVH_INVALID, false);
   }
 
   GBufferTexel texel;
   if (tri == SGB_BVH_INVALID) {
-    float c = params.env_rotation_cos, s = params.env_rotation_sin;
-    vec3 d_env = vec3(c * d.x - s * d.z, d.y, s * d.x + c * d.z);
     vec3 radiance;
-    SGB_ENV_BILINEAR(radiance, env_texels, params.env_width, params.env_height, sgb_equirect_uv(d_env));
-    imageStore(out_radiance, ivec2(pixel), vec4(radiance * params.env_intensity, 1.0));
+    SGB_ENV_RADIANCE(radiance, env_texels, params.env, d);
+    imageStore(out_radiance, ivec2(pixel), vec4(radiance, 1.0));
     texel.position_depth = vec4(0.0);
     texel.shading_normal = vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID));
     texel.geometric_normal = vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID));
@@ -66,7 +64,7 @@ void main() {
       ns = -ns;
     }
     imageStore(out_radiance, ivec2(pixel), vec4(0.0, 0.0, 0.0, 1.0));
-    texel.position_depth = vec4(p, dot(p - params.eye.xyz, params.forward.xyz));
+    texel.position_depth = vec4(p, dot(p - params.camera.eye.xyz, params.camera.forward.xyz));
     texel.shading_normal = vec4(ns, uintBitsToFloat(st.indices.w));
     texel.geometric_normal = vec4(ng, uintBitsToFloat(tri));
     texel.barycentrics = vec4(uv, 0.0, 0.0);

@@ -6,6 +6,7 @@ set(SGB_SCENES_DIR ${PROJECT_SOURCE_DIR}/scenes)
 function(sgb_add_test name label)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main fmt::fmt)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})  # support/*.h
   target_compile_definitions(${name} PRIVATE
     SGB_TEST_DATA_DIR="${SGB_TEST_DATA_DIR}"
     SGB_SCENES_DIR="${SGB_SCENES_DIR}"
@@ -29,7 +30,7 @@ add_executable(gltf_corpus_asan
   unit/gltf_corpus_test.cpp
   ${PROJECT_SOURCE_DIR}/engine/scene/gltf_loader.cpp
   ${PROJECT_SOURCE_DIR}/engine/core/log.cpp)
-target_include_directories(gltf_corpus_asan PRIVATE ${PROJECT_SOURCE_DIR}/engine)
+target_include_directories(gltf_corpus_asan PRIVATE ${PROJECT_SOURCE_DIR}/engine ${PROJECT_SOURCE_DIR}/shaders)
 target_link_libraries(gltf_corpus_asan PRIVATE
   TinyGLTF::TinyGLTF fmt::fmt glm::glm nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
 target_compile_definitions(gltf_corpus_asan PRIVATE SGB_TEST_DATA_DIR="${SGB_TEST_DATA_DIR}")

@@ -6,14 +6,21 @@ namespace sgb {
 
 using namespace graph;
 
-DeviceScene::DeviceScene(GraphExecutor& executor, const Scene& scene, const Bvh& bvh)
-    : triangle_count_(uint32_t(scene.triangles.size())) {
+DeviceBvh::DeviceBvh(GraphExecutor& executor, const Bvh& bvh) {
   const std::vector<uint32_t> node_texels = bvh_node_texels(bvh);
-  bvh_nodes_ = passes::PersistentBuffer::upload(executor, "bvh-nodes", node_texels.data(), node_texels.size() * 4,
-                                                VK_FORMAT_R32G32B32A32_UINT);
-  bvh_triangles_ = passes::PersistentBuffer::upload(executor, "bvh-triangles", bvh.triangles.data(),
-                                                    bvh.triangles.size() * sizeof(gpu::BvhTriangle),
-                                                    VK_FORMAT_R32G32B32A32_SFLOAT);
+  nodes_ = passes::PersistentBuffer::upload(executor, "bvh-nodes", node_texels.data(), node_texels.size() * 4,
+                                            VK_FORMAT_R32G32B32A32_UINT);
+  triangles_ = passes::PersistentBuffer::upload(executor, "bvh-triangles", bvh.triangles.data(),
+                                                bvh.triangles.size() * sizeof(gpu::BvhTriangle),
+                                                VK_FORMAT_R32G32B32A32_SFLOAT);
+}
+
+passes::BvhBuffers DeviceBvh::import(Graph& g) const {
+  return passes::BvhBuffers{nodes_->import(g), triangles_->import(g), nodes_->texel_view(), triangles_->texel_view()};
+}
+
+DeviceScene::DeviceScene(GraphExecutor& executor, const Scene& scene, const Bvh& bvh)
+    : bvh_(executor, bvh), triangle_count_(uint32_t(scene.triangles.size())) {
   std::vector<gpu::SceneVertex> vertices(scene.positions.size());
   for (size_t i = 0; i < vertices.size(); ++i)
     vertices[i] = {glm::vec4(scene.positions[i], 1.0f), glm::vec4(scene.normals[i], 0.0f)};
@@ -33,13 +40,10 @@ DeviceScene::DeviceScene(GraphExecutor& executor, const Scene& scene, const Bvh&
 
 DeviceSceneHandles DeviceScene::import(Graph& g) const {
   DeviceSceneHandles h;
-  h.bvh_nodes = bvh_nodes_->import(g);
-  h.bvh_triangles = bvh_triangles_->import(g);
+  h.bvh = bvh_.import(g);
   h.vertices = vertices_->import(g);
   h.triangles = triangles_->import(g);
   h.materials = materials_->import(g);
-  h.bvh_node_view = bvh_nodes_->texel_view();
-  h.bvh_triangle_view = bvh_triangles_->texel_view();
   h.triangle_count = triangle_count_;
   return h;
 }

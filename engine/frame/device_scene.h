@@ -6,15 +6,25 @@
 
 #include "graph/graph_executor.h"
 #include "passes/persistent_buffer.h"
+#include "passes/ray_cast_pass.h"
 #include "scene/bvh.h"
 #include "scene/scene.h"
 
 namespace sgb {
 
+// The BVH alone: node and triangle texel buffers (what every pass that traces rays binds).
+class DeviceBvh {
+ public:
+  DeviceBvh(graph::GraphExecutor& executor, const Bvh& bvh);
+  passes::BvhBuffers import(graph::Graph& graph) const;
+
+ private:
+  std::unique_ptr<passes::PersistentBuffer> nodes_, triangles_;
+};
+
 struct DeviceSceneHandles {
-  graph::BufferHandle bvh_nodes, bvh_triangles, vertices, triangles, materials;
-  VkBufferView bvh_node_view = VK_NULL_HANDLE;
-  VkBufferView bvh_triangle_view = VK_NULL_HANDLE;
+  passes::BvhBuffers bvh;
+  graph::BufferHandle vertices, triangles, materials;
   uint32_t triangle_count = 0;
 };
 
@@ -25,7 +35,8 @@ class DeviceScene {
   uint32_t triangle_count() const { return triangle_count_; }
 
  private:
-  std::unique_ptr<passes::PersistentBuffer> bvh_nodes_, bvh_triangles_, vertices_, triangles_, materials_;
+  DeviceBvh bvh_;
+  std::unique_ptr<passes::PersistentBuffer> vertices_, triangles_, materials_;
   uint32_t triangle_count_ = 0;
 };
 

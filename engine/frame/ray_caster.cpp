@@ -9,14 +9,11 @@ namespace sgb {
 using namespace graph;
 
 RayCaster::RayCaster(vk::Context& context, const Bvh& bvh)
-    : context_(context), allocator_(context), pipelines_(context), executor_(context, allocator_, pipelines_) {
-  const std::vector<uint32_t> node_texels = bvh_node_texels(bvh);
-  nodes_ = passes::PersistentBuffer::upload(executor_, "bvh-nodes", node_texels.data(), node_texels.size() * 4,
-                                            VK_FORMAT_R32G32B32A32_UINT);
-  triangles_ = passes::PersistentBuffer::upload(executor_, "bvh-triangles", bvh.triangles.data(),
-                                                bvh.triangles.size() * sizeof(gpu::BvhTriangle),
-                                                VK_FORMAT_R32G32B32A32_SFLOAT);
-}
+    : context_(context),
+      allocator_(context),
+      pipelines_(context),
+      executor_(context, allocator_, pipelines_),
+      bvh_(executor_, bvh) {}
 
 RayCaster::~RayCaster() = default;
 
@@ -39,7 +36,7 @@ RayCaster::Result RayCaster::trace(std::span<const gpu::Ray> rays, passes::RayQu
       vkCmdCopyBuffer(ctx.cmd(), ctx.buffer(in), ctx.buffer(dst), 1, &region);
     };
   });
-  BufferHandle hits = passes::add_ray_cast_pass(g, {nodes_->import(g), triangles_->import(g), nodes_->texel_view(), triangles_->texel_view()}, ray_buffer,
+  BufferHandle hits = passes::add_ray_cast_pass(g, bvh_.import(g), ray_buffer,
                                                 {uint32_t(rays.size()), query, ignore_triangle});
   BufferHandle readback = passes::add_buffer_readback_pass(g, "readback-hits", hits);
   ExecutionReport report = executor_.execute(g);

@@ -6,6 +6,7 @@
 #include <span>
 #include <vector>
 
+#include "frame/device_scene.h"
 #include "graph/graph_executor.h"
 #include "passes/persistent_buffer.h"
 #include "passes/ray_cast_pass.h"
@@ -30,7 +31,7 @@ class RayCaster {
   vk::Allocator allocator_;
   vk::PipelineCache pipelines_;
   graph::GraphExecutor executor_;
-  std::unique_ptr<passes::PersistentBuffer> nodes_, triangles_;
+  DeviceBvh bvh_;
 };
 
 }  // namespace sgb

@@ -9,21 +9,17 @@ namespace sgb::passes {
 
 using namespace graph;
 
+gpu::EnvironmentLookup environment_lookup(uint32_t width, uint32_t height, float rotation_deg, float intensity) {
+  const float a = rotation_deg * float(M_PI / 180.0);
+  return gpu::EnvironmentLookup{width, height, std::cos(a), std::sin(a), intensity, 0u, 0u, 0u};
+}
+
 EnvBackgroundOutputs add_env_background_pass(Graph& g, const EnvBackgroundInputs& in, const EnvBackgroundParams& p) {
-  const CameraFrame frame = camera_frame(p.camera);
-  const float aspect = float(p.width) / float(p.height);
   gpu::EnvBackgroundParams push{};
-  push.right = gpu::vec4(frame.right * frame.tan_half_fov * aspect, 0.0f);
-  push.up = gpu::vec4(frame.up * frame.tan_half_fov, 0.0f);
-  push.forward = gpu::vec4(frame.forward, 0.0f);
+  push.camera = camera_ray_basis(p.camera, p.width, p.height);
+  push.env = environment_lookup(in.env_width, in.env_height, p.env_rotation_deg, p.env_intensity);
   push.width = p.width;
   push.height = p.height;
-  push.env_width = in.env_width;
-  push.env_height = in.env_height;
-  const float a = p.env_rotation_deg * float(M_PI / 180.0);
-  push.env_rotation_cos = std::cos(a);
-  push.env_rotation_sin = std::sin(a);
-  push.env_intensity = p.env_intensity;
 
   EnvBackgroundOutputs out;
   g.add_pass("env-background", [&](PassBuilder& b) {

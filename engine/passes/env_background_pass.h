@@ -3,6 +3,7 @@
 // RGBA32F storage image. Shader: shaders/env_background.comp; layout: shaders/shared/env_background.h.
 #include "graph/render_graph.h"
 #include "scene/camera.h"
+#include "shared/environment.h"
 
 namespace sgb::passes {
 
@@ -23,6 +24,9 @@ struct EnvBackgroundParams {
 struct EnvBackgroundOutputs {
   graph::ImageHandle radiance;  // "background-radiance", RGBA32F, alpha 1
 };
+
+// The shaders' view of an environment map of width x height texels, turned by rotation_deg about +Y.
+gpu::EnvironmentLookup environment_lookup(uint32_t width, uint32_t height, float rotation_deg, float intensity);
 
 EnvBackgroundOutputs add_env_background_pass(graph::Graph& graph, const EnvBackgroundInputs& in, const EnvBackgroundParams& params);
 

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "graph/graph_executor.h"
+#include "passes/env_background_pass.h"
 #include "shared/gbuffer.h"
 
 namespace sgb::passes {
@@ -10,35 +11,25 @@ namespace sgb::passes {
 using namespace graph;
 
 GBufferOutputs add_gbuffer_pass(Graph& g, const GBufferInputs& in, const GBufferParams& p) {
-  const CameraFrame frame = camera_frame(p.camera);
-  const float aspect = float(p.width) / float(p.height);
   gpu::GBufferParams push{};
-  push.eye = gpu::vec4(p.camera.eye, 1.0f);
-  push.right = gpu::vec4(frame.right * frame.tan_half_fov * aspect, 0.0f);
-  push.up = gpu::vec4(frame.up * frame.tan_half_fov, 0.0f);
-  push.forward = gpu::vec4(frame.forward, 0.0f);
+  push.camera = camera_ray_basis(p.camera, p.width, p.height);
+  push.env = environment_lookup(in.env_width, in.env_height, p.env_rotation_deg, p.env_intensity);
   push.width = p.width;
   push.height = p.height;
-  push.env_width = in.env_width;
-  push.env_height = in.env_height;
-  const float a = p.env_rotation_deg * float(M_PI / 180.0);
-  push.env_rotation_cos = std::cos(a);
-  push.env_rotation_sin = std::sin(a);
-  push.env_intensity = p.env_intensity;
   push.triangle_count = in.scene.triangle_count;
 
   GBufferOutputs out;
   g.add_pass("gbuffer", [&](PassBuilder& b) {
-    b.read(in.scene.bvh_nodes, Access::SampledRead);
-    b.read(in.scene.bvh_triangles, Access::SampledRead);
+    b.read(in.scene.bvh.nodes, Access::SampledRead);
+    b.read(in.scene.bvh.triangles, Access::SampledRead);
     BufferHandle vertices = b.read(in.scene.vertices);
     BufferHandle triangles = b.read(in.scene.triangles);
     BufferHandle materials = b.read(in.scene.materials);
     BufferHandle env = b.read(in.env_texels);
     out.gbuffer = b.write(b.create("gbuffer", BufferDesc{uint64_t(p.width) * p.height * sizeof(gpu::GBufferTexel), false}));
     out.radiance = b.write(b.create("radiance", ImageDesc{p.width, p.height, ImageFormat::RGBA32F}));
-    return [=, gbuffer = out.gbuffer, radiance = out.radiance, nodes = in.scene.bvh_node_view,
-            tris = in.scene.bvh_triangle_view](PassContext& ctx) {
+    return [=, gbuffer = out.gbuffer, radiance = out.radiance, nodes = in.scene.bvh.node_texels,
+            tris = in.scene.bvh.triangle_texels](PassContext& ctx) {
       static const vk::BindingDecl bindings[] = {
           {SGB_GBUFFER_BINDING_NODES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_GBUFFER_BINDING_TRIANGLES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},

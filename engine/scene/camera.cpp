@@ -34,4 +34,11 @@ bool project_direction(const Camera& camera, uint32_t width, uint32_t height, co
   return true;
 }
 
+gpu::CameraRays camera_ray_basis(const Camera& camera, uint32_t width, uint32_t height) {
+  const CameraFrame f = camera_frame(camera);
+  const float aspect = float(width) / float(height);
+  return gpu::CameraRays{glm::vec4(camera.eye, 1.0f), glm::vec4(f.right * f.tan_half_fov * aspect, 0.0f),
+                         glm::vec4(f.up * f.tan_half_fov, 0.0f), glm::vec4(f.forward, 0.0f)};
+}
+
 }  // namespace sgb

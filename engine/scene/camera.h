@@ -3,6 +3,8 @@
 // yfov is the vertical field of view.
 #include <glm/glm.hpp>
 
+#include "shared/camera.h"
+
 namespace sgb {
 
 struct Camera {
@@ -22,6 +24,9 @@ CameraFrame camera_frame(const Camera& camera);
 
 // Where a world direction lands on a width x height image (pixel centres at +0.5, y down);
 // returns false when it points behind the camera.
+// The shaders' view of the camera for a width x height image (shared/camera.h).
+gpu::CameraRays camera_ray_basis(const Camera& camera, uint32_t width, uint32_t height);
+
 bool project_direction(const Camera& camera, uint32_t width, uint32_t height, const glm::vec3& direction, glm::vec2& pixel);
 
 }  // namespace sgb

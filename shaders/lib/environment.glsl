@@ -14,6 +14,11 @@ vec2 sgb_equirect_uv(vec3 d) {
   return vec2(u, v);
 }
 
+// The environment rotated about +Y by angle a (cos_a, sin_a) is looked up in R_y(-a) d.
+vec3 sgb_env_rotate(vec3 d, float cos_a, float sin_a) {
+  return vec3(cos_a * d.x - sin_a * d.z, d.y, sin_a * d.x + cos_a * d.z);
+}
+
 // `texels` must be a float array with 3 floats per texel, row-major; pass it by macro because
 // GLSL cannot take buffer arrays as function arguments.
 #define SGB_ENV_TEXEL(texels, width, x, y) \
@@ -34,6 +39,14 @@ vec2 sgb_equirect_uv(vec3 d) {
     vec3 t01_ = SGB_ENV_TEXEL(texels, width, xa_, yb_);                            \
     vec3 t11_ = SGB_ENV_TEXEL(texels, width, xb_, yb_);                            \
     result = mix(mix(t00_, t10_, w_.x), mix(t01_, t11_, w_.x), w_.y);              \
+  }
+
+// Radiance arriving from world direction d (rotation and intensity applied).
+#define SGB_ENV_RADIANCE(result, texels, lookup, d)                                                  \
+  {                                                                                                 \
+    vec3 d_env_ = sgb_env_rotate((d), (lookup).rotation_cos, (lookup).rotation_sin);                \
+    SGB_ENV_BILINEAR(result, texels, (lookup).width, (lookup).height, sgb_equirect_uv(d_env_));     \
+    result *= (lookup).intensity;                                                                   \
   }
 
 #endif

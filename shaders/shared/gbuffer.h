@@ -4,6 +4,8 @@
 // Pixels that hit nothing get the environment background in the radiance image (and are skipped
 // by every later shading pass); pixels that hit get radiance 0 here, which shading passes add to.
 #include "shared/bvh.h"
+#include "shared/camera.h"
+#include "shared/environment.h"
 
 #define SGB_GBUFFER_GROUP_X 8
 #define SGB_GBUFFER_GROUP_Y 8
@@ -42,26 +44,21 @@ struct GBufferTexel {
 };
 
 struct GBufferParams {
-  vec4 eye;      // xyz camera position
-  vec4 right;    // xyz: camera right * tan(yfov / 2) * aspect
-  vec4 up;       // xyz: camera up * tan(yfov / 2)
-  vec4 forward;  // xyz: unit view direction
+  CameraRays camera;
+  EnvironmentLookup env;
   uint width;
   uint height;
-  uint env_width;
-  uint env_height;
-  float env_rotation_cos;  // environment rotated about +Y by angle a: lookups use R_y(-a) d
-  float env_rotation_sin;
-  float env_intensity;
-  uint triangle_count;     // 0: no geometry, every pixel is background
+  uint triangle_count;  // 0: no geometry, every pixel is background
+  uint pad0;
 };
 SGB_GPU_END
 SGB_CHECK_SIZE(sgb::gpu::SceneVertex, 32)
 SGB_CHECK_SIZE(sgb::gpu::SceneTriangle, 16)
 SGB_CHECK_SIZE(sgb::gpu::SceneMaterial, 32)
 SGB_CHECK_SIZE(sgb::gpu::GBufferTexel, 64)
-SGB_CHECK_SIZE(sgb::gpu::GBufferParams, 96)
-SGB_CHECK_OFFSET(sgb::gpu::GBufferParams, width, 64)
-SGB_CHECK_OFFSET(sgb::gpu::GBufferParams, triangle_count, 92)
+SGB_CHECK_SIZE(sgb::gpu::GBufferParams, 112)
+SGB_CHECK_OFFSET(sgb::gpu::GBufferParams, env, 64)
+SGB_CHECK_OFFSET(sgb::gpu::GBufferParams, width, 96)
+SGB_CHECK_OFFSET(sgb::gpu::GBufferParams, triangle_count, 104)
 
 #endif

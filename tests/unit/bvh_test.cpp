@@ -19,12 +19,16 @@
 #include <fmt/format.h>
 
 #include "core/error.h"
+#include "support/test_helpers.h"
 #include "scene/bvh.h"
 #include "scene/ray_sets.h"
 #include "scene/scene.h"
 
 namespace sgb {
 namespace {
+
+using test::thrown_message;
+using test::WarningCapture;
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
@@ -486,19 +490,6 @@ TEST(BvhBuild, SingleTriangleIsALeafUnderTheRoot) {
   }
 }
 
-template <class E, class F>
-std::string thrown_message(F&& f) {
-  try {
-    f();
-  } catch (const E& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    ADD_FAILURE() << "expected the other exception type, got: " << e.what();
-    return {};
-  }
-  ADD_FAILURE() << "expected an exception, none was thrown";
-  return {};
-}
 
 TEST(BvhBuild, NonFinitePositionsAreInputErrorsNamingThePosition) {
   const std::vector<glm::uvec3> tris = {{0, 1, 2}, {1, 2, 3}};

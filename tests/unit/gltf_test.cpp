@@ -15,11 +15,15 @@
 #include <vector>
 
 #include "core/error.h"
+#include "support/test_helpers.h"
 #include "core/log.h"
 #include "scene/scene.h"
 
 namespace sgb {
 namespace {
+
+using test::thrown_message;
+using test::WarningCapture;
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -48,38 +52,7 @@ fs::path test_dir() {
   return dir;
 }
 
-template <class E, class F>
-std::string thrown_message(F&& f) {
-  try {
-    f();
-  } catch (const E& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "expected an exception, none was thrown";
-  return {};
-}
 
-class WarningCapture {
- public:
-  WarningCapture() {
-    previous_ = set_log_sink([this](LogLevel level, std::string_view message) {
-      if (level == LogLevel::Warning) warnings.emplace_back(message);
-    });
-  }
-  ~WarningCapture() { set_log_sink(std::move(previous_)); }
-  size_t count_containing(const std::string& text) const {
-    return size_t(std::count_if(warnings.begin(), warnings.end(), [&](const std::string& w) { return w.find(text) != std::string::npos; }));
-  }
-  std::string all() const {
-    std::string s;
-    for (const auto& w : warnings) s += "\n  " + w;
-    return s;
-  }
-  std::vector<std::string> warnings;
-
- private:
-  LogSink previous_;
-};
 
 std::string base64(const std::vector<unsigned char>& data) {
   static const char* digits = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "core/error.h"
+#include "support/test_helpers.h"
 #include "core/log.h"
 #include "image/environment_map.h"
 #include "image/golden.h"
@@ -26,6 +27,9 @@
 
 namespace sgb {
 namespace {
+
+using test::thrown_message;
+using test::WarningCapture;
 
 namespace fs = std::filesystem;
 
@@ -66,32 +70,7 @@ std::vector<std::string> list_dir(const fs::path& dir) {
   return names;
 }
 
-// Runs f, expects an exception of type E and returns its message.
-template <class E, class F>
-std::string thrown_message(F&& f) {
-  try {
-    f();
-  } catch (const E& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "expected an exception, none was thrown";
-  return {};
-}
 
-// Captures warnings for the scope, then restores the previous sink.
-class WarningCapture {
- public:
-  WarningCapture() {
-    previous_ = set_log_sink([this](LogLevel level, std::string_view message) {
-      if (level == LogLevel::Warning) warnings.emplace_back(message);
-    });
-  }
-  ~WarningCapture() { set_log_sink(std::move(previous_)); }
-  std::vector<std::string> warnings;
-
- private:
-  LogSink previous_;
-};
 
 // Sets (or, with nullptr, unsets) an environment variable for the scope.
 class ScopedEnv {
