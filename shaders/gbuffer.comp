@@ -16,7 +16,10 @@ layout(std430, binding = SGB_GBUFFER_BINDING_VERTICES) readonly buffer Vertices 
 layout(std430, binding = SGB_GBUFFER_BINDING_INDICES) readonly buffer Indices { SceneTriangle scene_triangles[]; };
 layout(std430, binding = SGB_GBUFFER_BINDING_MATERIALS) readonly buffer Materials { SceneMaterial materials[]; };
 layout(std430, binding = SGB_GBUFFER_BINDING_ENV) readonly buffer EnvTexels { float env_texels[]; };
-layout(std430, binding = SGB_GBUFFER_BINDING_OUT) writeonly buffer GBuffer { GBufferTexel gbuffer[]; };
+layout(std430, binding = SGB_GBUFFER_BINDING_POSITION) writeonly buffer GPosition { vec4 g_position[]; };
+layout(std430, binding = SGB_GBUFFER_BINDING_NORMAL) writeonly buffer GNormal { vec4 g_normal[]; };
+layout(std430, binding = SGB_GBUFFER_BINDING_GEOMETRIC) writeonly buffer GGeometric { vec4 g_geometric[]; };
+layout(std430, binding = SGB_GBUFFER_BINDING_BARY) writeonly buffer GBary { vec4 g_bary[]; };
 layout(binding = SGB_GBUFFER_BINDING_RADIANCE, rgba32f) uniform writeonly image2D out_radiance;
 layout(push_constant, std430) uniform Params { GBufferParams params; };
 
@@ -39,15 +42,14 @@ void main() {
     tri = sgb_trace(q, t, uv, SGB_BVH_INVALID, false);
   }
 
-  GBufferTexel texel;
   if (tri == SGB_BVH_INVALID) {
     vec3 radiance;
     SGB_ENV_RADIANCE(radiance, env_texels, params.env, d);
     imageStore(out_radiance, ivec2(pixel), vec4(radiance, 1.0));
-    texel.position_depth = vec4(0.0);
-    texel.shading_normal = vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID));
-    texel.geometric_normal = vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID));
-    texel.barycentrics = vec4(0.0);
+    g_position[index] = vec4(0.0);
+    g_normal[index] = vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID));
+    g_geometric[index] = vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID));
+    g_bary[index] = vec4(0.0);
   } else {
     SceneTriangle st = scene_triangles[tri];
     SceneVertex a = vertices[st.indices.x], b = vertices[st.indices.y], c = vertices[st.indices.z];
@@ -64,10 +66,9 @@ void main() {
       ns = -ns;
     }
     imageStore(out_radiance, ivec2(pixel), vec4(0.0, 0.0, 0.0, 1.0));
-    texel.position_depth = vec4(p, dot(p - params.camera.eye.xyz, params.camera.forward.xyz));
-    texel.shading_normal = vec4(ns, uintBitsToFloat(st.indices.w));
-    texel.geometric_normal = vec4(ng, uintBitsToFloat(tri));
-    texel.barycentrics = vec4(uv, 0.0, 0.0);
+    g_position[index] = vec4(p, dot(p - params.camera.eye.xyz, params.camera.forward.xyz));
+    g_normal[index] = vec4(ns, uintBitsToFloat(st.indices.w));
+    g_geometric[index] = vec4(ng, uintBitsToFloat(tri));
+    g_bary[index] = vec4(uv, 0.0, 0.0);
   }
-  gbuffer[index] = texel;
 }

@@ -77,12 +77,12 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
   BufferHandle texels = g.import("env-texels", BufferDesc{env_texels_.size_bytes(), false}, &env_physical_, env_physical_.last_access);
 
   ImageHandle radiance;
-  BufferHandle gbuffer;
+  passes::GBufferOutputs primary;
   if (scene_) {
-    passes::GBufferOutputs primary = passes::add_gbuffer_pass(
-        g, {scene_->import(g), texels, env_width_, env_height_}, {s.camera, s.width, s.height, s.env_rotation_deg, s.env_intensity});
+    primary = passes::add_gbuffer_pass(g, {scene_->import(g), texels, env_width_, env_height_},
+                                       {s.camera, s.width, s.height, s.env_rotation_deg, s.env_intensity},
+                                       context_.properties().limits.maxStorageBufferRange);
     radiance = primary.radiance;
-    gbuffer = primary.gbuffer;
   } else {
     radiance = passes::add_env_background_pass(g, {texels, env_width_, env_height_},
                                                {s.camera, s.width, s.height, s.env_rotation_deg, s.env_intensity})
@@ -91,10 +91,16 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
   // The preview is always declared; when nobody reads it back the graph culls it.
   passes::TonemapOutputs preview = passes::add_tonemap_pass(g, radiance, s.exposure_ev);
 
-  BufferHandle radiance_readback, preview_readback, gbuffer_readback;
+  BufferHandle radiance_readback, preview_readback;
+  BufferHandle gbuffer_readback[4];
   if (s.read_radiance) radiance_readback = passes::add_image_readback_pass(g, "readback-radiance", radiance);
   if (s.read_preview) preview_readback = passes::add_image_readback_pass(g, "readback-preview", preview.preview);
-  if (s.read_aovs) gbuffer_readback = passes::add_buffer_readback_pass(g, "readback-gbuffer", gbuffer);
+  if (s.read_aovs) {
+    gbuffer_readback[0] = passes::add_buffer_readback_pass(g, "readback-gbuffer-position", primary.position);
+    gbuffer_readback[1] = passes::add_buffer_readback_pass(g, "readback-gbuffer-normal", primary.normal);
+    gbuffer_readback[2] = passes::add_buffer_readback_pass(g, "readback-gbuffer-geometric", primary.geometric);
+    gbuffer_readback[3] = passes::add_buffer_readback_pass(g, "readback-gbuffer-barycentrics", primary.barycentrics);
+  }
 
   FrameResult result;
   result.report = executor_.execute(g);
@@ -113,20 +119,21 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
     result.preview_rgba8 = std::move(bytes);
   }
   if (s.read_aovs) {
-    const auto* texels = static_cast<const gpu::GBufferTexel*>(executor_.mapped(g, gbuffer_readback));
+    const glm::vec4* attribute[4];
+    for (int a = 0; a < 4; ++a) attribute[a] = static_cast<const glm::vec4*>(executor_.mapped(g, gbuffer_readback[a]));
     ImageF aovs(s.width, s.height, uint32_t(aov_channel_names().size()));
     for (uint32_t y = 0; y < s.height; ++y)
       for (uint32_t x = 0; x < s.width; ++x) {
-        const gpu::GBufferTexel& t = texels[size_t(y) * s.width + x];
-        const uint32_t triangle = std::bit_cast<uint32_t>(t.geometric_normal.w);
-        const uint32_t material = std::bit_cast<uint32_t>(t.shading_normal.w);
+        const size_t i = size_t(y) * s.width + x;
+        const glm::vec4 p = attribute[0][i], n = attribute[1][i], ng = attribute[2][i], bary = attribute[3][i];
+        const uint32_t triangle = std::bit_cast<uint32_t>(ng.w);
+        const uint32_t material = std::bit_cast<uint32_t>(n.w);
         const bool hit = triangle != SGB_BVH_INVALID;
         const glm::vec3 albedo = hit && material < base_colors_.size() ? base_colors_[material] : glm::vec3(0.0f);
-        const float values[] = {t.position_depth.x,   t.position_depth.y,   t.position_depth.z,  t.shading_normal.x,
-                                t.shading_normal.y,   t.shading_normal.z,   t.geometric_normal.x, t.geometric_normal.y,
-                                t.geometric_normal.z, t.position_depth.w,   albedo.r,            albedo.g,
-                                albedo.b,             hit ? float(triangle) : -1.0f, hit ? float(material) : -1.0f,
-                                t.barycentrics.x,     t.barycentrics.y};
+        const float values[] = {p.x,      p.y,      p.z,      n.x,      n.y,
+                                n.z,      ng.x,     ng.y,     ng.z,     p.w,
+                                albedo.r, albedo.g, albedo.b, hit ? float(triangle) : -1.0f, hit ? float(material) : -1.0f,
+                                bary.x,   bary.y};
         for (uint32_t c = 0; c < aovs.channels; ++c) aovs.at(x, y, c) = values[c];
       }
     result.aovs = std::move(aovs);

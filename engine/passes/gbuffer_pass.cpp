@@ -1,6 +1,10 @@
 #include "passes/gbuffer_pass.h"
 
+#include <fmt/format.h>
+
 #include <cmath>
+
+#include "core/error.h"
 
 #include "graph/graph_executor.h"
 #include "passes/env_background_pass.h"
@@ -10,7 +14,16 @@ namespace sgb::passes {
 
 using namespace graph;
 
-GBufferOutputs add_gbuffer_pass(Graph& g, const GBufferInputs& in, const GBufferParams& p) {
+uint64_t gbuffer_max_pixels(uint64_t max_storage_buffer_range) { return max_storage_buffer_range / SGB_GBUFFER_ATTRIBUTE_BYTES; }
+
+GBufferOutputs add_gbuffer_pass(Graph& g, const GBufferInputs& in, const GBufferParams& p, uint64_t max_storage_buffer_range) {
+  const uint64_t pixels = uint64_t(p.width) * p.height;
+  if (pixels > gbuffer_max_pixels(max_storage_buffer_range))
+    throw InputError(fmt::format("image {}x{} ({} pixels) is too large for the G-buffer on this device: each attribute "
+                                 "buffer would need {:.1f} MiB, more than one storage binding allows ({:.1f} MiB, at most "
+                                 "{} pixels); render a smaller image",
+                                 p.width, p.height, pixels, double(pixels * SGB_GBUFFER_ATTRIBUTE_BYTES) / (1 << 20),
+                                 double(max_storage_buffer_range) / (1 << 20), gbuffer_max_pixels(max_storage_buffer_range)));
   gpu::GBufferParams push{};
   push.camera = camera_ray_basis(p.camera, p.width, p.height);
   push.env = environment_lookup(in.env_width, in.env_height, p.env_rotation_deg, p.env_intensity);
@@ -26,9 +39,14 @@ GBufferOutputs add_gbuffer_pass(Graph& g, const GBufferInputs& in, const GBuffer
     BufferHandle triangles = b.read(in.scene.triangles);
     BufferHandle materials = b.read(in.scene.materials);
     BufferHandle env = b.read(in.env_texels);
-    out.gbuffer = b.write(b.create("gbuffer", BufferDesc{uint64_t(p.width) * p.height * sizeof(gpu::GBufferTexel), false}));
+    const BufferDesc attribute{pixels * SGB_GBUFFER_ATTRIBUTE_BYTES, false};
+    out.position = b.write(b.create("gbuffer-position", attribute));
+    out.normal = b.write(b.create("gbuffer-normal", attribute));
+    out.geometric = b.write(b.create("gbuffer-geometric", attribute));
+    out.barycentrics = b.write(b.create("gbuffer-barycentrics", attribute));
     out.radiance = b.write(b.create("radiance", ImageDesc{p.width, p.height, ImageFormat::RGBA32F}));
-    return [=, gbuffer = out.gbuffer, radiance = out.radiance, nodes = in.scene.bvh.node_texels,
+    return [=, position = out.position, normal = out.normal, geometric = out.geometric, bary = out.barycentrics,
+            radiance = out.radiance, nodes = in.scene.bvh.node_texels,
             tris = in.scene.bvh.triangle_texels](PassContext& ctx) {
       static const vk::BindingDecl bindings[] = {
           {SGB_GBUFFER_BINDING_NODES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
@@ -37,8 +55,11 @@ GBufferOutputs add_gbuffer_pass(Graph& g, const GBufferInputs& in, const GBuffer
           {SGB_GBUFFER_BINDING_INDICES, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
           {SGB_GBUFFER_BINDING_MATERIALS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
           {SGB_GBUFFER_BINDING_ENV, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_GBUFFER_BINDING_OUT, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
           {SGB_GBUFFER_BINDING_RADIANCE, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
+          {SGB_GBUFFER_BINDING_POSITION, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
+          {SGB_GBUFFER_BINDING_NORMAL, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
+          {SGB_GBUFFER_BINDING_GEOMETRIC, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
+          {SGB_GBUFFER_BINDING_BARY, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
       };
       vk::ComputePipeline& pipeline = ctx.pipeline("gbuffer", bindings, sizeof(gpu::GBufferParams));
       ctx.bind(pipeline, vk::DescriptorWriter()
@@ -48,8 +69,11 @@ GBufferOutputs add_gbuffer_pass(Graph& g, const GBufferInputs& in, const GBuffer
                              .storage_buffer(SGB_GBUFFER_BINDING_INDICES, ctx.buffer(triangles))
                              .storage_buffer(SGB_GBUFFER_BINDING_MATERIALS, ctx.buffer(materials))
                              .storage_buffer(SGB_GBUFFER_BINDING_ENV, ctx.buffer(env))
-                             .storage_buffer(SGB_GBUFFER_BINDING_OUT, ctx.buffer(gbuffer))
-                             .storage_image(SGB_GBUFFER_BINDING_RADIANCE, ctx.view(radiance)));
+                             .storage_image(SGB_GBUFFER_BINDING_RADIANCE, ctx.view(radiance))
+                             .storage_buffer(SGB_GBUFFER_BINDING_POSITION, ctx.buffer(position))
+                             .storage_buffer(SGB_GBUFFER_BINDING_NORMAL, ctx.buffer(normal))
+                             .storage_buffer(SGB_GBUFFER_BINDING_GEOMETRIC, ctx.buffer(geometric))
+                             .storage_buffer(SGB_GBUFFER_BINDING_BARY, ctx.buffer(bary)));
       ctx.push_constants(pipeline, push);
       ctx.dispatch((push.width + SGB_GBUFFER_GROUP_X - 1) / SGB_GBUFFER_GROUP_X,
                    (push.height + SGB_GBUFFER_GROUP_Y - 1) / SGB_GBUFFER_GROUP_Y);

@@ -15,8 +15,15 @@
 #define SGB_GBUFFER_BINDING_INDICES 3    // storage buffer of SceneTriangle, read
 #define SGB_GBUFFER_BINDING_MATERIALS 4  // storage buffer of SceneMaterial, read
 #define SGB_GBUFFER_BINDING_ENV 5        // storage buffer of RGB float environment texels, read
-#define SGB_GBUFFER_BINDING_OUT 6        // storage buffer of GBufferTexel, written
-#define SGB_GBUFFER_BINDING_RADIANCE 7   // rgba32f storage image, written
+#define SGB_GBUFFER_BINDING_RADIANCE 6   // rgba32f storage image, written
+// The G-buffer itself: one storage buffer per attribute (vec4 per pixel, row-major), written.
+// Separate buffers let each later pass bind only what it reads, and keep every binding under
+// maxStorageBufferRange (128 MiB on lavapipe: 8.4 million pixels) for large images.
+#define SGB_GBUFFER_BINDING_POSITION 7   // xyz world position (barycentric interpolation); w: view depth along the camera axis
+#define SGB_GBUFFER_BINDING_NORMAL 8     // xyz shading normal (interpolated vertex normals); w: uintBitsToFloat(material id)
+#define SGB_GBUFFER_BINDING_GEOMETRIC 9  // xyz geometric (face) normal; w: uintBitsToFloat(triangle id)
+#define SGB_GBUFFER_BINDING_BARY 10      // xy: barycentrics of v1, v2 (Embree's u, v); zw: 0
+#define SGB_GBUFFER_ATTRIBUTE_BYTES 16   // per pixel and attribute
 
 SGB_GPU_BEGIN
 // The scene as the shading passes see it (one entry per scene vertex / triangle / material).
@@ -34,14 +41,8 @@ struct SceneMaterial {
   vec4 emission_metallic;     // rgb emitted radiance, a: metallic
 };
 
-// One pixel. Normals face the camera (two-sided surfaces): when a ray hits a back face, the
-// geometric and shading normals are flipped. A miss has triangle == SGB_BVH_INVALID and zeros.
-struct GBufferTexel {
-  vec4 position_depth;        // xyz world position (barycentric interpolation); w: view depth along the camera axis
-  vec4 shading_normal;        // xyz interpolated vertex normal; w: uintBitsToFloat(material id)
-  vec4 geometric_normal;      // xyz face normal; w: uintBitsToFloat(triangle id)
-  vec4 barycentrics;          // x, y: barycentrics of v1, v2 (Embree's u, v); z, w: 0
-};
+// Normals face the camera (two-sided surfaces): when a ray hits a back face, the geometric and
+// shading normals are flipped. A miss has triangle == material == SGB_BVH_INVALID and zeros.
 
 struct GBufferParams {
   CameraRays camera;
@@ -55,7 +56,6 @@ SGB_GPU_END
 SGB_CHECK_SIZE(sgb::gpu::SceneVertex, 32)
 SGB_CHECK_SIZE(sgb::gpu::SceneTriangle, 16)
 SGB_CHECK_SIZE(sgb::gpu::SceneMaterial, 32)
-SGB_CHECK_SIZE(sgb::gpu::GBufferTexel, 64)
 SGB_CHECK_SIZE(sgb::gpu::GBufferParams, 112)
 SGB_CHECK_OFFSET(sgb::gpu::GBufferParams, env, 64)
 SGB_CHECK_OFFSET(sgb::gpu::GBufferParams, width, 96)

@@ -12,6 +12,7 @@
 #include "scene/embree_scene.h"
 #include "scene/manifest.h"
 #include "scene/scene.h"
+#include "shared/gbuffer.h"
 
 namespace sgb {
 namespace {
@@ -164,6 +165,26 @@ TEST_F(GBufferTest, AovsWithoutASceneAreAnError) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("set_scene"), std::string::npos) << e.what();
   }
+}
+
+TEST_F(GBufferTest, ImageTooLargeForOneStorageBindingIsAClearError) {
+  FrameRenderer renderer(*context);
+  renderer.set_environment(*map_);
+  renderer.set_scene(*scene_);
+  FrameSettings s = settings();
+  const uint64_t max_pixels = context->properties().limits.maxStorageBufferRange / SGB_GBUFFER_ATTRIBUTE_BYTES;
+  s.width = 4096;
+  s.height = uint32_t(max_pixels / s.width) + 1;
+  try {
+    renderer.render(s);
+    FAIL() << "expected an error for " << s.width << "x" << s.height;
+  } catch (const InputError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find(std::to_string(s.width) + "x" + std::to_string(s.height)), std::string::npos) << msg;
+    EXPECT_NE(msg.find("smaller image"), std::string::npos) << msg;
+  }
+  // One row less fits (not rendered here: 8 million rays take seconds on lavapipe).
+  EXPECT_LE(uint64_t(s.width) * (s.height - 1), max_pixels);
 }
 
 }  // namespace
