@@ -16,10 +16,10 @@ layout(std430, binding = SGB_GBUFFER_BINDING_VERTICES) readonly buffer Vertices 
 layout(std430, binding = SGB_GBUFFER_BINDING_INDICES) readonly buffer Indices { SceneTriangle scene_triangles[]; };
 layout(std430, binding = SGB_GBUFFER_BINDING_MATERIALS) readonly buffer Materials { SceneMaterial materials[]; };
 layout(std430, binding = SGB_GBUFFER_BINDING_ENV) readonly buffer EnvTexels { float env_texels[]; };
-layout(std430, binding = SGB_GBUFFER_BINDING_POSITION) writeonly buffer GPosition { vec4 g_position[]; };
-layout(std430, binding = SGB_GBUFFER_BINDING_NORMAL) writeonly buffer GNormal { vec4 g_normal[]; };
-layout(std430, binding = SGB_GBUFFER_BINDING_GEOMETRIC) writeonly buffer GGeometric { vec4 g_geometric[]; };
-layout(std430, binding = SGB_GBUFFER_BINDING_BARY) writeonly buffer GBary { vec4 g_bary[]; };
+layout(binding = SGB_GBUFFER_BINDING_POSITION, rgba32f) uniform writeonly image2D g_position;
+layout(binding = SGB_GBUFFER_BINDING_NORMAL, rgba32f) uniform writeonly image2D g_normal;
+layout(binding = SGB_GBUFFER_BINDING_GEOMETRIC, rgba32f) uniform writeonly image2D g_geometric;
+layout(binding = SGB_GBUFFER_BINDING_BARY, rgba32f) uniform writeonly image2D g_bary;
 layout(binding = SGB_GBUFFER_BINDING_RADIANCE, rgba32f) uniform writeonly image2D out_radiance;
 layout(push_constant, std430) uniform Params { GBufferParams params; };
 
@@ -29,7 +29,6 @@ layout(push_constant, std430) uniform Params { GBufferParams params; };
 void main() {
   uvec2 pixel = gl_GlobalInvocationID.xy;
   if (pixel.x >= params.width || pixel.y >= params.height) return;
-  uint index = pixel.y * params.width + pixel.x;
 
   // The same ray as env-background's, so a miss shows exactly the background.
   vec3 d = sgb_camera_direction(params.camera, pixel, params.width, params.height);
@@ -46,10 +45,10 @@ void main() {
     vec3 radiance;
     SGB_ENV_RADIANCE(radiance, env_texels, params.env, d);
     imageStore(out_radiance, ivec2(pixel), vec4(radiance, 1.0));
-    g_position[index] = vec4(0.0);
-    g_normal[index] = vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID));
-    g_geometric[index] = vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID));
-    g_bary[index] = vec4(0.0);
+    imageStore(g_position, ivec2(pixel), vec4(0.0));
+    imageStore(g_normal, ivec2(pixel), vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID)));
+    imageStore(g_geometric, ivec2(pixel), vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID)));
+    imageStore(g_bary, ivec2(pixel), vec4(0.0));
   } else {
     SceneTriangle st = scene_triangles[tri];
     SceneVertex a = vertices[st.indices.x], b = vertices[st.indices.y], c = vertices[st.indices.z];
@@ -66,9 +65,9 @@ void main() {
       ns = -ns;
     }
     imageStore(out_radiance, ivec2(pixel), vec4(0.0, 0.0, 0.0, 1.0));
-    g_position[index] = vec4(p, dot(p - params.camera.eye.xyz, params.camera.forward.xyz));
-    g_normal[index] = vec4(ns, uintBitsToFloat(st.indices.w));
-    g_geometric[index] = vec4(ng, uintBitsToFloat(tri));
-    g_bary[index] = vec4(uv, 0.0, 0.0);
+    imageStore(g_position, ivec2(pixel), vec4(p, dot(p - params.camera.eye.xyz, params.camera.forward.xyz)));
+    imageStore(g_normal, ivec2(pixel), vec4(ns, uintBitsToFloat(st.indices.w)));
+    imageStore(g_geometric, ivec2(pixel), vec4(ng, uintBitsToFloat(tri)));
+    imageStore(g_bary, ivec2(pixel), vec4(uv, 0.0, 0.0));
   }
 }

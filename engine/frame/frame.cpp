@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <bit>
 #include <cstring>
 
@@ -57,6 +58,16 @@ const std::vector<std::string>& aov_channel_names() {
   return names;
 }
 
+namespace {
+uint64_t largest_device_local_heap(const vk::Context& context) {
+  const VkPhysicalDeviceMemoryProperties& m = context.memory_properties();
+  uint64_t largest = 0;
+  for (uint32_t i = 0; i < m.memoryHeapCount; ++i)
+    if (m.memoryHeaps[i].flags & VK_MEMORY_HEAP_DEVICE_LOCAL_BIT) largest = std::max<uint64_t>(largest, m.memoryHeaps[i].size);
+  return largest;
+}
+}  // namespace
+
 void FrameRenderer::set_scene(const Scene& scene, const BvhBuildOptions& bvh_options) {
   scene_.reset();
   if (scene.triangles.empty()) return;
@@ -81,7 +92,7 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
   if (scene_) {
     primary = passes::add_gbuffer_pass(g, {scene_->import(g), texels, env_width_, env_height_},
                                        {s.camera, s.width, s.height, s.env_rotation_deg, s.env_intensity},
-                                       context_.properties().limits.maxStorageBufferRange);
+                                       largest_device_local_heap(context_));
     radiance = primary.radiance;
   } else {
     radiance = passes::add_env_background_pass(g, {texels, env_width_, env_height_},
@@ -96,10 +107,10 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
   if (s.read_radiance) radiance_readback = passes::add_image_readback_pass(g, "readback-radiance", radiance);
   if (s.read_preview) preview_readback = passes::add_image_readback_pass(g, "readback-preview", preview.preview);
   if (s.read_aovs) {
-    gbuffer_readback[0] = passes::add_buffer_readback_pass(g, "readback-gbuffer-position", primary.position);
-    gbuffer_readback[1] = passes::add_buffer_readback_pass(g, "readback-gbuffer-normal", primary.normal);
-    gbuffer_readback[2] = passes::add_buffer_readback_pass(g, "readback-gbuffer-geometric", primary.geometric);
-    gbuffer_readback[3] = passes::add_buffer_readback_pass(g, "readback-gbuffer-barycentrics", primary.barycentrics);
+    gbuffer_readback[0] = passes::add_image_readback_pass(g, "readback-gbuffer-position", primary.position);
+    gbuffer_readback[1] = passes::add_image_readback_pass(g, "readback-gbuffer-normal", primary.normal);
+    gbuffer_readback[2] = passes::add_image_readback_pass(g, "readback-gbuffer-geometric", primary.geometric);
+    gbuffer_readback[3] = passes::add_image_readback_pass(g, "readback-gbuffer-barycentrics", primary.barycentrics);
   }
 
   FrameResult result;

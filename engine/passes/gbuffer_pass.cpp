@@ -14,16 +14,19 @@ namespace sgb::passes {
 
 using namespace graph;
 
-uint64_t gbuffer_max_pixels(uint64_t max_storage_buffer_range) { return max_storage_buffer_range / SGB_GBUFFER_ATTRIBUTE_BYTES; }
+// Five RGBA32F images (radiance and the four attributes), 80 bytes a pixel.
+constexpr uint64_t kBytesPerPixel = 5 * SGB_GBUFFER_ATTRIBUTE_BYTES;
 
-GBufferOutputs add_gbuffer_pass(Graph& g, const GBufferInputs& in, const GBufferParams& p, uint64_t max_storage_buffer_range) {
+uint64_t gbuffer_max_pixels(uint64_t heap_bytes) { return heap_bytes / 4 / kBytesPerPixel; }
+
+GBufferOutputs add_gbuffer_pass(Graph& g, const GBufferInputs& in, const GBufferParams& p, uint64_t heap_bytes) {
   const uint64_t pixels = uint64_t(p.width) * p.height;
-  if (pixels > gbuffer_max_pixels(max_storage_buffer_range))
-    throw InputError(fmt::format("image {}x{} ({} pixels) is too large for the G-buffer on this device: each attribute "
-                                 "buffer would need {:.1f} MiB, more than one storage binding allows ({:.1f} MiB, at most "
-                                 "{} pixels); render a smaller image",
-                                 p.width, p.height, pixels, double(pixels * SGB_GBUFFER_ATTRIBUTE_BYTES) / (1 << 20),
-                                 double(max_storage_buffer_range) / (1 << 20), gbuffer_max_pixels(max_storage_buffer_range)));
+  if (pixels > gbuffer_max_pixels(heap_bytes))
+    throw InputError(fmt::format("image {}x{} ({} pixels) is too large for the G-buffer on this device: it needs {:.0f} MiB, "
+                                 "more than a quarter of the {:.0f} MiB device memory heap (at most {} pixels); render a "
+                                 "smaller image",
+                                 p.width, p.height, pixels, double(pixels * kBytesPerPixel) / (1 << 20),
+                                 double(heap_bytes) / (1 << 20), gbuffer_max_pixels(heap_bytes)));
   gpu::GBufferParams push{};
   push.camera = camera_ray_basis(p.camera, p.width, p.height);
   push.env = environment_lookup(in.env_width, in.env_height, p.env_rotation_deg, p.env_intensity);
@@ -39,7 +42,7 @@ GBufferOutputs add_gbuffer_pass(Graph& g, const GBufferInputs& in, const GBuffer
     BufferHandle triangles = b.read(in.scene.triangles);
     BufferHandle materials = b.read(in.scene.materials);
     BufferHandle env = b.read(in.env_texels);
-    const BufferDesc attribute{pixels * SGB_GBUFFER_ATTRIBUTE_BYTES, false};
+    const ImageDesc attribute{p.width, p.height, ImageFormat::RGBA32F};
     out.position = b.write(b.create("gbuffer-position", attribute));
     out.normal = b.write(b.create("gbuffer-normal", attribute));
     out.geometric = b.write(b.create("gbuffer-geometric", attribute));
@@ -56,10 +59,10 @@ GBufferOutputs add_gbuffer_pass(Graph& g, const GBufferInputs& in, const GBuffer
           {SGB_GBUFFER_BINDING_MATERIALS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
           {SGB_GBUFFER_BINDING_ENV, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
           {SGB_GBUFFER_BINDING_RADIANCE, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
-          {SGB_GBUFFER_BINDING_POSITION, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_GBUFFER_BINDING_NORMAL, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_GBUFFER_BINDING_GEOMETRIC, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_GBUFFER_BINDING_BARY, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
+          {SGB_GBUFFER_BINDING_POSITION, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
+          {SGB_GBUFFER_BINDING_NORMAL, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
+          {SGB_GBUFFER_BINDING_GEOMETRIC, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
+          {SGB_GBUFFER_BINDING_BARY, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
       };
       vk::ComputePipeline& pipeline = ctx.pipeline("gbuffer", bindings, sizeof(gpu::GBufferParams));
       ctx.bind(pipeline, vk::DescriptorWriter()
@@ -70,10 +73,10 @@ GBufferOutputs add_gbuffer_pass(Graph& g, const GBufferInputs& in, const GBuffer
                              .storage_buffer(SGB_GBUFFER_BINDING_MATERIALS, ctx.buffer(materials))
                              .storage_buffer(SGB_GBUFFER_BINDING_ENV, ctx.buffer(env))
                              .storage_image(SGB_GBUFFER_BINDING_RADIANCE, ctx.view(radiance))
-                             .storage_buffer(SGB_GBUFFER_BINDING_POSITION, ctx.buffer(position))
-                             .storage_buffer(SGB_GBUFFER_BINDING_NORMAL, ctx.buffer(normal))
-                             .storage_buffer(SGB_GBUFFER_BINDING_GEOMETRIC, ctx.buffer(geometric))
-                             .storage_buffer(SGB_GBUFFER_BINDING_BARY, ctx.buffer(bary)));
+                             .storage_image(SGB_GBUFFER_BINDING_POSITION, ctx.view(position))
+                             .storage_image(SGB_GBUFFER_BINDING_NORMAL, ctx.view(normal))
+                             .storage_image(SGB_GBUFFER_BINDING_GEOMETRIC, ctx.view(geometric))
+                             .storage_image(SGB_GBUFFER_BINDING_BARY, ctx.view(bary)));
       ctx.push_constants(pipeline, push);
       ctx.dispatch((push.width + SGB_GBUFFER_GROUP_X - 1) / SGB_GBUFFER_GROUP_X,
                    (push.height + SGB_GBUFFER_GROUP_Y - 1) / SGB_GBUFFER_GROUP_Y);

@@ -1,9 +1,10 @@
 #pragma once
 // Pass "gbuffer": primary visibility through the BVH (shaders/gbuffer.comp, layout
-// shaders/shared/gbuffer.h). Writes the G-buffer, one buffer of 16-byte texels per attribute
-// ("gbuffer-position", "gbuffer-normal", "gbuffer-geometric", "gbuffer-barycentrics", row-major),
-// and "radiance" (RGBA32F: the environment where nothing is hit, 0 where geometry is, alpha 1).
-// Throws sgb::InputError when one attribute buffer would exceed the device's storage binding range.
+// shaders/shared/gbuffer.h). Writes the G-buffer, one RGBA32F image per attribute
+// ("gbuffer-position", "gbuffer-normal", "gbuffer-geometric", "gbuffer-barycentrics"), and
+// "radiance" (RGBA32F: the environment where nothing is hit, 0 where geometry is, alpha 1).
+// Throws sgb::InputError when the five images would not fit in a quarter of the device's largest
+// device-local memory heap.
 #include "frame/device_scene.h"
 #include "graph/render_graph.h"
 #include "scene/camera.h"
@@ -26,15 +27,15 @@ struct GBufferParams {
 };
 
 struct GBufferOutputs {
-  graph::BufferHandle position, normal, geometric, barycentrics;  // width * height * 16 bytes each
+  graph::ImageHandle position, normal, geometric, barycentrics;
   graph::ImageHandle radiance;
 };
 
-// The largest width * height the pass supports with this storage binding range.
-uint64_t gbuffer_max_pixels(uint64_t max_storage_buffer_range);
+// The largest width * height the pass accepts on a device whose largest device-local heap has
+// `heap_bytes` (the five images may take a quarter of it).
+uint64_t gbuffer_max_pixels(uint64_t heap_bytes);
 
-// `max_storage_buffer_range`: the device's limit (VkPhysicalDeviceLimits::maxStorageBufferRange).
-GBufferOutputs add_gbuffer_pass(graph::Graph& graph, const GBufferInputs& in, const GBufferParams& params,
-                                uint64_t max_storage_buffer_range);
+// `heap_bytes`: the size of the device's largest device-local memory heap.
+GBufferOutputs add_gbuffer_pass(graph::Graph& graph, const GBufferInputs& in, const GBufferParams& params, uint64_t heap_bytes);
 
 }  // namespace sgb::passes

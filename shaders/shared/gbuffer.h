@@ -16,9 +16,11 @@
 #define SGB_GBUFFER_BINDING_MATERIALS 4  // storage buffer of SceneMaterial, read
 #define SGB_GBUFFER_BINDING_ENV 5        // storage buffer of RGB float environment texels, read
 #define SGB_GBUFFER_BINDING_RADIANCE 6   // rgba32f storage image, written
-// The G-buffer itself: one storage buffer per attribute (vec4 per pixel, row-major), written.
-// Separate buffers let each later pass bind only what it reads, and keep every binding under
-// maxStorageBufferRange (128 MiB on lavapipe: 8.4 million pixels) for large images.
+// The G-buffer itself: one rgba32f storage image per attribute, written; each later pass binds
+// only what it reads. Images rather than buffers so that no binding meets maxStorageBufferRange
+// (128 MiB on lavapipe: one 16-byte-per-pixel buffer stops at 8.4 million pixels). On lavapipe both
+// cost the same (the pass: 196 ms with images, 190-199 with buffers at 1024x768); the four stores
+// take about 30% of the pass (memory traffic: 137 ms without them).
 #define SGB_GBUFFER_BINDING_POSITION 7   // xyz world position (barycentric interpolation); w: view depth along the camera axis
 #define SGB_GBUFFER_BINDING_NORMAL 8     // xyz shading normal (interpolated vertex normals); w: uintBitsToFloat(material id)
 #define SGB_GBUFFER_BINDING_GEOMETRIC 9  // xyz geometric (face) normal; w: uintBitsToFloat(triangle id)

@@ -12,7 +12,7 @@
 #include "scene/embree_scene.h"
 #include "scene/manifest.h"
 #include "scene/scene.h"
-#include "shared/gbuffer.h"
+#include "passes/gbuffer_pass.h"
 
 namespace sgb {
 namespace {
@@ -167,14 +167,19 @@ TEST_F(GBufferTest, AovsWithoutASceneAreAnError) {
   }
 }
 
-TEST_F(GBufferTest, ImageTooLargeForOneStorageBindingIsAClearError) {
+TEST_F(GBufferTest, ImageTooLargeForTheDeviceMemoryIsAClearError) {
   FrameRenderer renderer(*context);
   renderer.set_environment(*map_);
   renderer.set_scene(*scene_);
   FrameSettings s = settings();
-  const uint64_t max_pixels = context->properties().limits.maxStorageBufferRange / SGB_GBUFFER_ATTRIBUTE_BYTES;
-  s.width = 4096;
-  s.height = uint32_t(max_pixels / s.width) + 1;
+  const VkPhysicalDeviceMemoryProperties& m = context->memory_properties();
+  uint64_t heap = 0;
+  for (uint32_t i = 0; i < m.memoryHeapCount; ++i)
+    if (m.memoryHeaps[i].flags & VK_MEMORY_HEAP_DEVICE_LOCAL_BIT) heap = std::max<uint64_t>(heap, m.memoryHeaps[i].size);
+  const uint64_t max_pixels = passes::gbuffer_max_pixels(heap);
+  s.width = 16384;
+  s.height = uint32_t(std::min<uint64_t>(16384, max_pixels / s.width + 1));
+  if (uint64_t(s.width) * s.height <= max_pixels) GTEST_SKIP() << "this device's heap holds a 16384x16384 G-buffer";
   try {
     renderer.render(s);
     FAIL() << "expected an error for " << s.width << "x" << s.height;
@@ -183,8 +188,6 @@ TEST_F(GBufferTest, ImageTooLargeForOneStorageBindingIsAClearError) {
     EXPECT_NE(msg.find(std::to_string(s.width) + "x" + std::to_string(s.height)), std::string::npos) << msg;
     EXPECT_NE(msg.find("smaller image"), std::string::npos) << msg;
   }
-  // One row less fits (not rendered here: 8 million rays take seconds on lavapipe).
-  EXPECT_LE(uint64_t(s.width) * (s.height - 1), max_pixels);
 }
 
 }  // namespace
