@@ -205,7 +205,7 @@ const MeshRange* find_range(const Scene& s, const std::string& part) {
   return nullptr;
 }
 
-// --- the shipped scenes (counts from the assets README, copied into scenes/README.md) ------------------------------
+// --- the shipped scenes (counts from scenes/README.md) ------------------------------------------
 
 TEST(GltfShipped, PaperSceneHasItsThreeMeshesMaterialsAndCamera) {
   WarningCapture capture;
