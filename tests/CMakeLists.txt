@@ -50,11 +50,9 @@ target_link_libraries(gpu_frame_test PRIVATE sgb_engine)
 
 sgb_add_test(bvh_traversal_test gpu gpu/bvh_traversal_test.cpp)
 target_link_libraries(bvh_traversal_test PRIVATE sgb_engine)
-target_include_directories(bvh_traversal_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 
 sgb_add_test(golden_test golden golden/golden_test.cpp)
 target_link_libraries(golden_test PRIVATE sgb_engine)
-target_include_directories(golden_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 
 sgb_add_test(tools_test tools tools/tools_test.cpp)
 target_link_libraries(tools_test PRIVATE sgb_image nlohmann_json::nlohmann_json)

@@ -14,7 +14,7 @@
 #include "scene/embree_scene.h"
 #include "scene/ray_sets.h"
 #include "scene/scene.h"
-#include "../tests/support/ray_compare.h"
+#include "scene/ray_compare.h"
 #include "tool_common.h"
 
 using namespace sgb;
@@ -24,30 +24,6 @@ namespace {
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v.empty() ? 0.0 : (v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]));
-}
-
-// Cosine-distributed rays leaving the surfaces the camera rays hit (the indirect gather's rays).
-std::vector<gpu::Ray> hemisphere_rays_from_hits(const std::vector<gpu::Ray>& camera, const std::vector<gpu::RayHit>& hits,
-                                                std::span<const glm::vec3> pos, std::span<const glm::uvec3> tris) {
-  std::mt19937_64 rng(7);
-  std::uniform_real_distribution<float> u(0.0f, 1.0f);
-  std::vector<gpu::Ray> rays;
-  for (size_t i = 0; i < camera.size(); ++i) {
-    if (hits[i].triangle == SGB_BVH_INVALID) continue;
-    const glm::uvec3 t = tris[hits[i].triangle];
-    const glm::vec3 a = pos[t.x], b = pos[t.y], c = pos[t.z];
-    glm::vec3 ng = glm::normalize(glm::cross(b - a, c - a));
-    const glm::vec3 d_in = glm::vec3(camera[i].direction_tmax);
-    if (glm::dot(ng, d_in) > 0.0f) ng = -ng;
-    const glm::vec3 p = (1.0f - hits[i].u - hits[i].v) * a + hits[i].u * b + hits[i].v * c;
-    const glm::vec3 helper = std::fabs(ng.x) > 0.5f ? glm::vec3(0, 1, 0) : glm::vec3(1, 0, 0);
-    const glm::vec3 tx = glm::normalize(glm::cross(helper, ng)), ty = glm::cross(ng, tx);
-    const float r = std::sqrt(u(rng)), phi = 2.0f * float(M_PI) * u(rng);
-    const glm::vec3 d = r * std::cos(phi) * tx + r * std::sin(phi) * ty + std::sqrt(std::max(0.0f, 1.0f - r * r)) * ng;
-    rays.push_back(gpu::Ray{glm::vec4(raysets::offset_ray_origin(p, ng), 0.0f),
-                            glm::vec4(glm::normalize(d), std::numeric_limits<float>::infinity())});
-  }
-  return rays;
 }
 
 }  // namespace
@@ -82,12 +58,15 @@ int main(int argc, char** argv) {
   return tools::run(app, argc, argv, [&] {
     std::vector<glm::vec3> positions;
     std::vector<glm::uvec3> triangles;
+    // The camera: the file's (or one framing it), the paper scene's for the procedural scene.
+    Camera camera;
     if (procedural) {
       raysets::TriangleSoup s = raysets::procedural_scene(256);
       positions = std::move(s.positions);
       triangles = std::move(s.triangles);
     } else {
       Scene scene = load_gltf(mesh);
+      camera = resolve_camera(SceneManifest{}, &scene);
       positions = std::move(scene.positions);
       triangles = std::move(scene.triangles);
     }
@@ -103,11 +82,10 @@ int main(int argc, char** argv) {
 
     EmbreeScene embree(positions, triangles);
     RayCaster caster(context, bvh);
-    const Camera camera = tools::load_scene_and_environment(SGB_DEFAULT_SCENE, 0, 0).camera;
     std::vector<gpu::Ray> camera_rays = raysets::camera_rays(camera, width, height);
     std::vector<gpu::RayHit> camera_hits(camera_rays.size());
     embree.intersect(camera_rays, camera_hits, threads);
-    std::vector<gpu::Ray> hemisphere = hemisphere_rays_from_hits(camera_rays, camera_hits, positions, triangles);
+    std::vector<gpu::Ray> hemisphere = raysets::hemisphere_rays_from_hits(camera_rays, camera_hits, positions, triangles, 7);
 
     nlohmann::json results = nlohmann::json::array();
     fmt::print("\n{:<28} {:>9} {:>14} {:>14} {:>8}  {}\n", "ray set", "rays", "compute Mray/s", "Embree Mray/s", "ratio",
@@ -122,7 +100,7 @@ int main(int argc, char** argv) {
         gpu_ms.push_back(r.gpu_ms);
         embree_ms.push_back(embree.intersect(rays, reference, threads));
       }
-      const test::RayComparison cmp = test::compare_hits(reference, r.hits);
+      const RayComparison cmp = compare_hits(reference, r.hits);
       const double compute = double(rays.size()) / (median(gpu_ms) * 1e3);
       const double cpu = double(rays.size()) / (median(embree_ms) * 1e3);
       fmt::print("{:<28} {:>9} {:>14.2f} {:>14.2f} {:>8.2f}  {:.4f}% hit/miss, {:.4f}% same triangle\n", name, rays.size(),

@@ -38,8 +38,8 @@ DeviceScene::DeviceScene(GraphExecutor& executor, const Scene& scene, const Bvh&
       passes::PersistentBuffer::upload(executor, "scene-materials", materials.data(), materials.size() * sizeof(materials[0]));
 }
 
-DeviceSceneHandles DeviceScene::import(Graph& g) const {
-  DeviceSceneHandles h;
+passes::SceneBuffers DeviceScene::import(Graph& g) const {
+  passes::SceneBuffers h;
   h.bvh = bvh_.import(g);
   h.vertices = vertices_->import(g);
   h.triangles = triangles_->import(g);

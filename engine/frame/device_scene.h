@@ -6,7 +6,7 @@
 
 #include "graph/graph_executor.h"
 #include "passes/persistent_buffer.h"
-#include "passes/ray_cast_pass.h"
+#include "passes/scene_buffers.h"
 #include "scene/bvh.h"
 #include "scene/scene.h"
 
@@ -22,16 +22,10 @@ class DeviceBvh {
   std::unique_ptr<passes::PersistentBuffer> nodes_, triangles_;
 };
 
-struct DeviceSceneHandles {
-  passes::BvhBuffers bvh;
-  graph::BufferHandle vertices, triangles, materials;
-  uint32_t triangle_count = 0;
-};
-
 class DeviceScene {
  public:
   DeviceScene(graph::GraphExecutor& executor, const Scene& scene, const Bvh& bvh);
-  DeviceSceneHandles import(graph::Graph& graph) const;
+  passes::SceneBuffers import(graph::Graph& graph) const;
   uint32_t triangle_count() const { return triangle_count_; }
 
  private:

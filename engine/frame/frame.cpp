@@ -10,6 +10,7 @@
 #include "core/log.h"
 #include "passes/env_background_pass.h"
 #include "passes/gbuffer_pass.h"
+#include "passes/persistent_buffer.h"
 #include "shared/gbuffer.h"
 #include "passes/tonemap_pass.h"
 
@@ -26,28 +27,13 @@ void FrameRenderer::set_environment(const EnvironmentMap& map) {
   const ImageF& img = map.radiance;
   if (img.channels != 3 || img.width == 0 || img.height == 0)
     throw Error(fmt::format("environment map {}: expected RGB texels, got {}x{}x{}", map.path, img.width, img.height, img.channels));
-  const VkDeviceSize bytes = VkDeviceSize(img.texels.size()) * sizeof(float);
-  const VkDeviceSize max_range = context_.properties().limits.maxStorageBufferRange;
-  if (bytes > max_range)
-    throw InputError(fmt::format("environment map {} ({}x{}) needs {:.1f} MiB, more than one storage buffer binding allows on "
-                                 "{} ({:.1f} MiB); use a smaller map",
-                                 map.path, img.width, img.height, double(bytes) / (1 << 20), context_.device_info().name,
-                                 double(max_range) / (1 << 20)));
-  vk::Buffer staging(context_, allocator_, bytes, VK_BUFFER_USAGE_TRANSFER_SRC_BIT, vk::MemoryUsage::Upload, "env-staging");
-  std::memcpy(staging.mapped(), img.texels.data(), bytes);
-  env_texels_ = vk::Buffer(context_, allocator_, bytes, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT,
-                           vk::MemoryUsage::DeviceLocal, "env-texels");
-  env_physical_ = ImportedPhysical{&env_texels_, nullptr, Access::None};
+  try {
+    env_texels_ = passes::PersistentBuffer::upload(executor_, "env-texels", img.texels.data(), img.texels.size() * sizeof(float));
+  } catch (const InputError& e) {
+    throw InputError(fmt::format("environment map {} ({}x{}): {}", map.path, img.width, img.height, e.what()));
+  }
   env_width_ = img.width;
   env_height_ = img.height;
-
-  ImportedPhysical staging_physical{&staging, nullptr, Access::HostWrite};
-  Graph g;
-  BufferHandle src = g.import("env-staging", BufferDesc{bytes, true}, &staging_physical, Access::HostWrite);
-  BufferHandle dst = g.import("env-texels", BufferDesc{bytes, false}, &env_physical_, Access::None);
-  dst = passes::add_upload_pass(g, "upload-environment", src, dst);
-  g.export_resource(dst, Access::StorageRead);
-  executor_.execute(g);
 }
 
 const std::vector<std::string>& aov_channel_names() {
@@ -57,16 +43,6 @@ const std::vector<std::string>& aov_channel_names() {
                                                  "bary.U",   "bary.V"};
   return names;
 }
-
-namespace {
-uint64_t largest_device_local_heap(const vk::Context& context) {
-  const VkPhysicalDeviceMemoryProperties& m = context.memory_properties();
-  uint64_t largest = 0;
-  for (uint32_t i = 0; i < m.memoryHeapCount; ++i)
-    if (m.memoryHeaps[i].flags & VK_MEMORY_HEAP_DEVICE_LOCAL_BIT) largest = std::max<uint64_t>(largest, m.memoryHeaps[i].size);
-  return largest;
-}
-}  // namespace
 
 void FrameRenderer::set_scene(const Scene& scene, const BvhBuildOptions& bvh_options) {
   scene_.reset();
@@ -82,17 +58,17 @@ void FrameRenderer::set_scene(const Scene& scene, const BvhBuildOptions& bvh_opt
 }
 
 FrameResult FrameRenderer::render(const FrameSettings& s) {
-  if (!env_texels_.valid()) throw Error("FrameRenderer::render: no environment map; call set_environment first");
+  if (!env_texels_) throw Error("FrameRenderer::render: no environment map; call set_environment first");
   if (s.read_aovs && !scene_) throw Error("FrameRenderer::render: AOVs requested without a scene; call set_scene first");
   Graph g;
-  BufferHandle texels = g.import("env-texels", BufferDesc{env_texels_.size_bytes(), false}, &env_physical_, env_physical_.last_access);
+  BufferHandle texels = env_texels_->import(g);
 
   ImageHandle radiance;
   passes::GBufferOutputs primary;
   if (scene_) {
     primary = passes::add_gbuffer_pass(g, {scene_->import(g), texels, env_width_, env_height_},
                                        {s.camera, s.width, s.height, s.env_rotation_deg, s.env_intensity},
-                                       largest_device_local_heap(context_));
+                                       context_.largest_device_local_heap_bytes());
     radiance = primary.radiance;
   } else {
     radiance = passes::add_env_background_pass(g, {texels, env_width_, env_height_},

@@ -12,6 +12,7 @@
 
 #include "frame/device_scene.h"
 #include "graph/graph_executor.h"
+#include "passes/persistent_buffer.h"
 #include "image/environment_map.h"
 #include "image/image.h"
 #include "scene/bvh.h"
@@ -69,8 +70,7 @@ class FrameRenderer {
   vk::Allocator allocator_;
   vk::PipelineCache pipelines_;
   graph::GraphExecutor executor_;
-  vk::Buffer env_texels_;
-  graph::ImportedPhysical env_physical_;
+  std::unique_ptr<passes::PersistentBuffer> env_texels_;
   uint32_t env_width_ = 0;
   uint32_t env_height_ = 0;
   std::unique_ptr<DeviceScene> scene_;

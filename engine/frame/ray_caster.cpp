@@ -27,15 +27,7 @@ RayCaster::Result RayCaster::trace(std::span<const gpu::Ray> rays, passes::RayQu
 
   Graph g;
   BufferHandle src = g.import("rays-staging", BufferDesc{bytes, true}, &staging_physical, Access::HostWrite);
-  BufferHandle ray_buffer;
-  g.add_pass("upload-rays", [&](PassBuilder& b) {
-    BufferHandle in = b.read(src, Access::TransferRead);
-    ray_buffer = b.write(b.create("rays", BufferDesc{bytes, false}), Access::TransferWrite);
-    return [=, dst = ray_buffer](PassContext& ctx) {
-      VkBufferCopy region{0, 0, bytes};
-      vkCmdCopyBuffer(ctx.cmd(), ctx.buffer(in), ctx.buffer(dst), 1, &region);
-    };
-  });
+  BufferHandle ray_buffer = passes::add_upload_pass(g, "upload-rays", src, "rays");
   BufferHandle hits = passes::add_ray_cast_pass(g, bvh_.import(g), ray_buffer,
                                                 {uint32_t(rays.size()), query, ignore_triangle});
   BufferHandle readback = passes::add_buffer_readback_pass(g, "readback-hits", hits);

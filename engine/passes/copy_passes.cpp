@@ -19,6 +19,20 @@ BufferHandle add_upload_pass(Graph& g, const std::string& name, BufferHandle sta
   return out;
 }
 
+BufferHandle add_upload_pass(Graph& g, const std::string& name, BufferHandle staging, const std::string& target_name) {
+  const uint64_t bytes = g.resources().at(staging.index).buffer.size_bytes;
+  BufferHandle out;
+  g.add_pass(name, [&](PassBuilder& b) {
+    BufferHandle src = b.read(staging, Access::TransferRead);
+    out = b.write(b.create(target_name, BufferDesc{bytes, false}), Access::TransferWrite);
+    return [=, dst = out](PassContext& ctx) {
+      VkBufferCopy region{0, 0, bytes};
+      vkCmdCopyBuffer(ctx.cmd(), ctx.buffer(src), ctx.buffer(dst), 1, &region);
+    };
+  });
+  return out;
+}
+
 BufferHandle add_image_readback_pass(Graph& g, const std::string& name, ImageHandle image) {
   const ImageDesc desc = g.resources().at(image.index).image;
   const uint64_t bytes = uint64_t(desc.width) * desc.height * bytes_per_texel(desc.format);

@@ -12,6 +12,11 @@ namespace sgb::passes {
 graph::BufferHandle add_upload_pass(graph::Graph& graph, const std::string& name, graph::BufferHandle staging,
                                     graph::BufferHandle target);
 
+// Copies `staging` into a new device-local transient buffer `target_name` of the same size (data
+// that lives for one graph, such as a batch of rays); returns it.
+graph::BufferHandle add_upload_pass(graph::Graph& graph, const std::string& name, graph::BufferHandle staging,
+                                    const std::string& target_name);
+
 // Copies a whole image into a new host-visible buffer "<name>-buffer", tightly packed rows, and
 // exports it for host reading (GraphExecutor::mapped after execute).
 graph::BufferHandle add_image_readback_pass(graph::Graph& graph, const std::string& name, graph::ImageHandle image);

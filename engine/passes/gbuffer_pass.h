@@ -5,14 +5,14 @@
 // "radiance" (RGBA32F: the environment where nothing is hit, 0 where geometry is, alpha 1).
 // Throws sgb::InputError when the five images would not fit in a quarter of the device's largest
 // device-local memory heap.
-#include "frame/device_scene.h"
 #include "graph/render_graph.h"
+#include "passes/scene_buffers.h"
 #include "scene/camera.h"
 
 namespace sgb::passes {
 
 struct GBufferInputs {
-  DeviceSceneHandles scene;
+  SceneBuffers scene;
   graph::BufferHandle env_texels;  // RGB float texels, row 0 = zenith
   uint32_t env_width = 0;
   uint32_t env_height = 0;

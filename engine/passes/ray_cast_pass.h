@@ -1,21 +1,14 @@
 #pragma once
 // Pass "ray-cast": traces a buffer of rays (gpu::Ray) through the BVH and writes one gpu::RayHit
 // each. Shader: shaders/ray_cast.comp. For tests against Embree and the ray benchmark.
-#include <vulkan/vulkan.h>
-
 #include <string>
 
 #include "graph/render_graph.h"
+#include "passes/scene_buffers.h"
 #include "shared/bvh.h"
 
 namespace sgb::passes {
 
-struct BvhBuffers {
-  graph::BufferHandle nodes;      // gpu::BvhNode[]
-  graph::BufferHandle triangles;  // gpu::BvhTriangle[]
-  VkBufferView node_texels = VK_NULL_HANDLE;      // RGBA32F uniform texel buffer views of the same buffers
-  VkBufferView triangle_texels = VK_NULL_HANDLE;
-};
 
 enum class RayQuery { Closest, Any };
 

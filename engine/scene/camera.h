@@ -26,6 +26,8 @@ CameraFrame camera_frame(const Camera& camera);
 // returns false when it points behind the camera.
 // The shaders' view of the camera for a width x height image (shared/camera.h).
 gpu::CameraRays camera_ray_basis(const Camera& camera, uint32_t width, uint32_t height);
+// The unit direction of pixel (x, y)'s ray, as sgb_camera_direction (lib/camera.glsl) computes it.
+glm::vec3 camera_direction(const gpu::CameraRays& basis, uint32_t x, uint32_t y, uint32_t width, uint32_t height);
 
 bool project_direction(const Camera& camera, uint32_t width, uint32_t height, const glm::vec3& direction, glm::vec2& pixel);
 

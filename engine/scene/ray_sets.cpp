@@ -32,6 +32,15 @@ void basis(glm::vec3 n, glm::vec3& t, glm::vec3& b) {
   b = {c, s + n.y * n.y * a, -n.y};
 }
 
+// A cosine-distributed unit direction about the unit normal n.
+glm::vec3 cosine_direction(glm::vec3 n, std::mt19937_64& rng) {
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  glm::vec3 t, b;
+  basis(n, t, b);
+  const float r = std::sqrt(u(rng)), phi = 2.0f * float(M_PI) * u(rng);
+  return glm::normalize(r * std::cos(phi) * t + r * std::sin(phi) * b + std::sqrt(std::max(0.0f, 1.0f - r * r)) * n);
+}
+
 struct SurfacePoint {
   glm::vec3 p, ng;
   bool ok = false;
@@ -64,16 +73,10 @@ glm::vec3 offset_ray_origin(glm::vec3 p, glm::vec3 ng) {
 }
 
 std::vector<gpu::Ray> camera_rays(const Camera& camera, uint32_t width, uint32_t height, uint32_t tile) {
-  const CameraFrame f = camera_frame(camera);
-  const float aspect = float(width) / float(height);
+  const gpu::CameraRays basis = camera_ray_basis(camera, width, height);
   std::vector<gpu::Ray> rays;
   rays.reserve(size_t(width) * height);
-  auto ray = [&](uint32_t x, uint32_t y) {
-    const float ndc_x = (float(x) + 0.5f) / float(width) * 2.0f - 1.0f;
-    const float ndc_y = (float(y) + 0.5f) / float(height) * 2.0f - 1.0f;
-    const glm::vec3 d = glm::normalize(f.forward + ndc_x * f.tan_half_fov * aspect * f.right - ndc_y * f.tan_half_fov * f.up);
-    return make_ray(camera.eye, d);
-  };
+  auto ray = [&](uint32_t x, uint32_t y) { return make_ray(camera.eye, camera_direction(basis, x, y, width, height)); };
   // Morton order inside a tile: any 2^k consecutive rays form a compact block (8 rays: 4x2), so
   // a subgroup's rays stay close whatever its size.
   const uint32_t tile_pixels = tile * tile;
@@ -139,17 +142,29 @@ std::vector<gpu::Ray> grazing_rays(std::span<const glm::vec3> pos, std::span<con
 std::vector<gpu::Ray> surface_hemisphere_rays(std::span<const glm::vec3> pos, std::span<const glm::uvec3> tris, size_t count,
                                               uint64_t seed) {
   std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<float> u(0.0f, 1.0f);
   std::vector<gpu::Ray> rays;
   rays.reserve(count);
   while (rays.size() < count) {
     const SurfacePoint s = random_surface_point(pos, tris, rng);
     if (!s.ok) continue;
-    glm::vec3 t, b;
-    basis(s.ng, t, b);
-    const float r = std::sqrt(u(rng)), phi = 2.0f * float(M_PI) * u(rng);
-    const glm::vec3 d = r * std::cos(phi) * t + r * std::sin(phi) * b + std::sqrt(std::max(0.0f, 1.0f - r * r)) * s.ng;
-    rays.push_back(make_ray(offset_ray_origin(s.p, s.ng), glm::normalize(d)));
+    rays.push_back(make_ray(offset_ray_origin(s.p, s.ng), cosine_direction(s.ng, rng)));
+  }
+  return rays;
+}
+
+std::vector<gpu::Ray> hemisphere_rays_from_hits(std::span<const gpu::Ray> incoming, std::span<const gpu::RayHit> hits,
+                                                std::span<const glm::vec3> pos, std::span<const glm::uvec3> tris,
+                                                uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::vector<gpu::Ray> rays;
+  for (size_t i = 0; i < incoming.size(); ++i) {
+    if (hits[i].triangle == SGB_BVH_INVALID) continue;
+    const glm::uvec3 t = tris[hits[i].triangle];
+    const glm::vec3 a = pos[t.x], b = pos[t.y], c = pos[t.z];
+    glm::vec3 ng = glm::normalize(glm::cross(b - a, c - a));
+    if (glm::dot(ng, glm::vec3(incoming[i].direction_tmax)) > 0.0f) ng = -ng;
+    const glm::vec3 p = (1.0f - hits[i].u - hits[i].v) * a + hits[i].u * b + hits[i].v * c;
+    rays.push_back(make_ray(offset_ray_origin(p, ng), cosine_direction(ng, rng)));
   }
   return rays;
 }

@@ -33,6 +33,12 @@ std::vector<gpu::Ray> grazing_rays(std::span<const glm::vec3> positions, std::sp
 std::vector<gpu::Ray> surface_hemisphere_rays(std::span<const glm::vec3> positions, std::span<const glm::uvec3> triangles,
                                               size_t count, uint64_t seed);
 
+// For each incoming ray that hit (hits from either tracer), one cosine-distributed ray leaving the
+// hit point on the side the incoming ray came from: the indirect gather's incoherent rays.
+std::vector<gpu::Ray> hemisphere_rays_from_hits(std::span<const gpu::Ray> incoming, std::span<const gpu::RayHit> hits,
+                                                std::span<const glm::vec3> positions, std::span<const glm::uvec3> triangles,
+                                                uint64_t seed);
+
 // Rays from random origins aimed exactly at a vertex or a point on an edge of a random triangle:
 // the watertightness check.
 std::vector<gpu::Ray> edge_vertex_rays(std::span<const glm::vec3> positions, std::span<const glm::uvec3> triangles,

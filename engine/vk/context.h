@@ -60,6 +60,14 @@ class Context {
   uint32_t queue_family() const { return queue_family_; }
   const VkPhysicalDeviceProperties& properties() const { return properties_; }
   const VkPhysicalDeviceMemoryProperties& memory_properties() const { return memory_properties_; }
+  // Size of the largest device-local memory heap (what big transient resources are budgeted against).
+  uint64_t largest_device_local_heap_bytes() const {
+    uint64_t largest = 0;
+    for (uint32_t i = 0; i < memory_properties_.memoryHeapCount; ++i)
+      if ((memory_properties_.memoryHeaps[i].flags & VK_MEMORY_HEAP_DEVICE_LOCAL_BIT) && memory_properties_.memoryHeaps[i].size > largest)
+        largest = memory_properties_.memoryHeaps[i].size;
+    return largest;
+  }
   const DeviceInfo& device_info() const { return device_info_; }
   bool is_cpu_device() const { return device_info_.type == VK_PHYSICAL_DEVICE_TYPE_CPU; }
   // Nanoseconds per timestamp tick, and whether the compute queue supports timestamps.

@@ -28,15 +28,12 @@
 #include "scene/bvh.h"
 #include "scene/embree_scene.h"
 #include "scene/manifest.h"
+#include "scene/ray_compare.h"
 #include "scene/ray_sets.h"
 #include "scene/scene.h"
-#include "support/ray_compare.h"
 
 namespace sgb {
 namespace {
-
-using test::compare_hits;
-using test::RayComparison;
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
 

@@ -50,14 +50,9 @@ uint32_t channel(const std::string& name) {
   return uint32_t(std::find(names.begin(), names.end(), name) - names.begin());
 }
 
-// The shader's ray for pixel (x, y), in float like the shader.
+// The shader's ray for pixel (x, y).
 gpu::Ray camera_ray(const Camera& camera, uint32_t x, uint32_t y) {
-  const CameraFrame f = camera_frame(camera);
-  const float aspect = float(kWidth) / float(kHeight);
-  const glm::vec3 right = f.right * f.tan_half_fov * aspect, up = f.up * f.tan_half_fov;
-  const float ndc_x = (float(x) + 0.5f) / float(kWidth) * 2.0f - 1.0f;
-  const float ndc_y = (float(y) + 0.5f) / float(kHeight) * 2.0f - 1.0f;
-  const glm::vec3 d = glm::normalize(f.forward + ndc_x * right - ndc_y * up);
+  const glm::vec3 d = camera_direction(camera_ray_basis(camera, kWidth, kHeight), x, y, kWidth, kHeight);
   return gpu::Ray{glm::vec4(camera.eye, 0.0f), glm::vec4(d, std::numeric_limits<float>::infinity())};
 }
 
@@ -172,11 +167,7 @@ TEST_F(GBufferTest, ImageTooLargeForTheDeviceMemoryIsAClearError) {
   renderer.set_environment(*map_);
   renderer.set_scene(*scene_);
   FrameSettings s = settings();
-  const VkPhysicalDeviceMemoryProperties& m = context->memory_properties();
-  uint64_t heap = 0;
-  for (uint32_t i = 0; i < m.memoryHeapCount; ++i)
-    if (m.memoryHeaps[i].flags & VK_MEMORY_HEAP_DEVICE_LOCAL_BIT) heap = std::max<uint64_t>(heap, m.memoryHeaps[i].size);
-  const uint64_t max_pixels = passes::gbuffer_max_pixels(heap);
+  const uint64_t max_pixels = passes::gbuffer_max_pixels(context->largest_device_local_heap_bytes());
   s.width = 16384;
   s.height = uint32_t(std::min<uint64_t>(16384, max_pixels / s.width + 1));
   if (uint64_t(s.width) * s.height <= max_pixels) GTEST_SKIP() << "this device's heap holds a 16384x16384 G-buffer";

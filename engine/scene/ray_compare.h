@@ -10,7 +10,7 @@
 
 #include "shared/bvh.h"
 
-namespace sgb::test {
+namespace sgb {
 
 struct RayComparison {
   uint64_t rays = 0;
@@ -68,4 +68,4 @@ inline RayComparison compare_hits(std::span<const gpu::RayHit> reference, std::s
   return c;
 }
 
-}  // namespace sgb::test
+}  // namespace sgb
