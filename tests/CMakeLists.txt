@@ -20,6 +20,9 @@ target_link_libraries(render_graph_test PRIVATE sgb_graph)
 sgb_add_test(image_test unit unit/image_test.cpp)
 target_link_libraries(image_test PRIVATE sgb_image OpenImageIO::OpenImageIO)
 
+sgb_add_test(error_image_test unit unit/error_image_test.cpp)
+target_link_libraries(error_image_test PRIVATE sgb_image OpenImageIO::OpenImageIO)
+
 sgb_add_test(gltf_test unit unit/gltf_test.cpp unit/gltf_corpus_test.cpp)
 target_link_libraries(gltf_test PRIVATE sgb_engine)
 
@@ -58,11 +61,16 @@ sgb_add_test(tools_test tools tools/tools_test.cpp)
 target_link_libraries(tools_test PRIVATE sgb_image nlohmann_json::nlohmann_json)
 target_compile_definitions(tools_test PRIVATE
   SGB_RENDER_EXE="$<TARGET_FILE:sgb_render>"
-  SGB_TIME_EXE="$<TARGET_FILE:sgb_time>")
-add_dependencies(tools_test sgb_render sgb_time)
+  SGB_TIME_EXE="$<TARGET_FILE:sgb_time>"
+  SGB_COMPARE_EXE="$<TARGET_FILE:sgb_compare>")
+add_dependencies(tools_test sgb_render sgb_time sgb_compare)
 
 sgb_add_test(gpu_gbuffer_test gpu gpu/gbuffer_test.cpp)
 target_link_libraries(gpu_gbuffer_test PRIVATE sgb_engine)
 
 sgb_add_test(manifest_test unit unit/manifest_test.cpp)
 target_link_libraries(manifest_test PRIVATE sgb_engine)
+
+# The reference path tracer against closed forms (CPU only).
+sgb_add_test(reference_test unit reference/brdf_test.cpp reference/tracer_test.cpp)
+target_link_libraries(reference_test PRIVATE sgb_reference)

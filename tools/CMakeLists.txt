@@ -13,8 +13,16 @@ add_executable(sgb_time time.cpp)
 target_link_libraries(sgb_time PRIVATE sgb_tool_common)
 set_target_properties(sgb_time PROPERTIES OUTPUT_NAME time)
 
+add_executable(sgb_compare compare.cpp)
+target_link_libraries(sgb_compare PRIVATE sgb_tool_common)
+set_target_properties(sgb_compare PROPERTIES OUTPUT_NAME compare)
+
 # Benchmarks: separate executables that print numbers against a baseline in the same run.
 add_executable(sgb_bench_rays bench_rays.cpp)
 target_link_libraries(sgb_bench_rays PRIVATE sgb_tool_common)
 target_compile_definitions(sgb_bench_rays PRIVATE SGB_SCENES_DIR="${PROJECT_SOURCE_DIR}/scenes")
 set_target_properties(sgb_bench_rays PROPERTIES OUTPUT_NAME bench_rays)
+
+add_executable(sgb_reference_tool reference.cpp)
+target_link_libraries(sgb_reference_tool PRIVATE sgb_tool_common sgb_reference)
+set_target_properties(sgb_reference_tool PROPERTIES OUTPUT_NAME reference)

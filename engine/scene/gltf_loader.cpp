@@ -874,6 +874,19 @@ class GltfLoader {
           out.emission *= float(s);
         }
       }
+      if (const auto ext = m.extensions.find("KHR_materials_specular"); ext != m.extensions.end() && ext->second.IsObject()) {
+        if (ext->second.Has("specularFactor")) {
+          const tinygltf::Value& factor = ext->second.Get("specularFactor");
+          const double f = factor.IsNumber() ? factor.GetNumberAsDouble() : -1.0;
+          if (!factor.IsNumber() || !(f >= 0.0 && f <= 1.0))
+            fail(fmt::format("{}: KHR_materials_specular.specularFactor must be a number in [0, 1]", where));
+          out.specular = float(f);
+        }
+        if (ext->second.Has("specularColorFactor"))
+          warn_once(fmt::format("{}: KHR_materials_specular.specularColorFactor is not supported; only specularFactor "
+                                "is used",
+                                where));
+      }
       if (!std::isfinite(out.emission.x) || !std::isfinite(out.emission.y) || !std::isfinite(out.emission.z))
         fail(fmt::format("{}: emission overflows float", where));
 

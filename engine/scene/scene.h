@@ -21,6 +21,8 @@ struct Material {
   float metallic = 1.0f;       // glTF defaults
   float roughness = 1.0f;
   glm::vec3 emission{0.0f};    // emissiveFactor * KHR_materials_emissive_strength.emissiveStrength
+  float specular = 1.0f;       // KHR_materials_specular.specularFactor: scales the dielectric Fresnel
+                               // (0 makes a pure Lambert surface); specularColorFactor is not used
 };
 
 // One primitive of one node instance: a contiguous range of the scene's vertices and triangles.

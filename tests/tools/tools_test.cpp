@@ -1,5 +1,6 @@
 // The command-line tools as people and scripts use them: exit codes, usage on bad flags, the
-// EXR that render writes (with its metadata) and the table and JSON of time.
+// EXR that render writes (with its metadata), the table and JSON of time, and compare's numbers,
+// error image and exit codes.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
@@ -43,6 +44,7 @@ std::string out_dir() {
 
 const std::string kRender = SGB_RENDER_EXE;
 const std::string kTime = SGB_TIME_EXE;
+const std::string kCompare = SGB_COMPARE_EXE;
 
 TEST(RenderTool, UnknownFlagGivesErrorUsageAndExitCode2) {
   ToolRun r = run(kRender + " --no-such-flag");
@@ -151,6 +153,203 @@ TEST(TimeTool, PrintsPerPassTimesAndWritesJson) {
   }
   EXPECT_TRUE(found) << j.dump(2);
   EXPECT_EQ(j["culled"][0], "tonemap-preview");
+}
+
+// ---------------------------------------------------------------------------------------------
+// compare
+
+// A fresh folder for one compare test.
+std::string compare_dir(const std::string& name) {
+  const fs::path d = fs::path(out_dir()) / "compare" / name;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d.string();
+}
+
+ImageF filled(uint32_t w, uint32_t h, const std::vector<float>& pixel) {
+  ImageF image(w, h, uint32_t(pixel.size()));
+  for (size_t i = 0; i < image.texels.size(); ++i) image.texels[i] = pixel[i % pixel.size()];
+  return image;
+}
+
+// The width and height in a PNG's IHDR chunk (bytes 16..23, big-endian), 0x0 when it is not a PNG.
+std::pair<uint32_t, uint32_t> png_size(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  std::array<unsigned char, 24> h{};
+  if (!f.read(reinterpret_cast<char*>(h.data()), h.size())) return {0, 0};
+  if (h[1] != 'P' || h[2] != 'N' || h[3] != 'G') return {0, 0};
+  const auto be32 = [&](size_t i) { return uint32_t(h[i]) << 24 | uint32_t(h[i + 1]) << 16 | uint32_t(h[i + 2]) << 8 | h[i + 3]; };
+  return {be32(16), be32(20)};
+}
+
+bool contains(const std::string& haystack, const std::string& needle) { return haystack.find(needle) != std::string::npos; }
+
+// Reference: 8x4, RGBA 1 everywhere; test: R = 1.1, and an alpha that differs wildly (compare's default
+// channels are R, G, B, so it must not count). relMSE of R: 0.1^2 / (1 + 0.01) = 0.00990099; of R, G, B
+// together a third of that.
+struct ComparePair {
+  std::string test, reference;
+};
+ComparePair write_compare_pair(const std::string& dir) {
+  ComparePair p{dir + "/test.exr", dir + "/reference.exr"};
+  write_exr(p.test, filled(8, 4, {1.1f, 1.0f, 1.0f, 0.0f}),
+            {ImageAttribute::integer("sgbounce:spp", 16), ImageAttribute::string("sgbounce:scene", "paper")});
+  write_exr(p.reference, filled(8, 4, {1.0f, 1.0f, 1.0f, 1.0f}),
+            {ImageAttribute::integer("sgbounce:reference:spp", 4096), ImageAttribute::real("cycles:samples", 512.0)});
+  return p;
+}
+
+TEST(CompareTool, PrintsMetricsAndSampleMetadataAndWritesTheErrorImageAndJson) {
+  const std::string dir = compare_dir("basic");
+  const ComparePair p = write_compare_pair(dir);
+  const std::string png = dir + "/error.png", json_path = dir + "/metrics.json";
+  ToolRun r = run(kCompare + " " + p.test + " " + p.reference + " --error-image " + png + " --json " + json_path);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(contains(r.output, "0.00990099")) << r.output;  // relMSE of R
+  EXPECT_TRUE(contains(r.output, "0.00330033")) << r.output;  // relMSE of R, G, B
+  EXPECT_TRUE(contains(r.output, "test sgbounce:spp = 16")) << r.output;
+  EXPECT_TRUE(contains(r.output, "reference sgbounce:reference:spp = 4096")) << r.output;
+  EXPECT_TRUE(contains(r.output, "reference cycles:samples = 512")) << r.output;
+  EXPECT_FALSE(contains(r.output, "sgbounce:scene")) << "only sample-count metadata is printed\n" << r.output;
+  EXPECT_TRUE(contains(r.output, "colour scale: 0.001 (black) .. 1 (white)")) << r.output;
+  EXPECT_TRUE(contains(r.output, "wrote error image " + png)) << r.output;
+
+  // The image, a 2-row gap and a 12-row colour bar.
+  EXPECT_EQ(png_size(png), (std::pair<uint32_t, uint32_t>{8, 4 + 2 + 12}));
+
+  std::ifstream f(json_path);
+  ASSERT_TRUE(f) << json_path;
+  const nlohmann::json j = nlohmann::json::parse(f);
+  ASSERT_EQ(j["channels"].size(), 3u) << j.dump(2);
+  EXPECT_EQ(j["channels"][0]["name"], "R");
+  EXPECT_NEAR(j["channels"][0]["rel_mse"].get<double>(), 0.01 / 1.01, 1e-6);
+  EXPECT_NEAR(j["channels"][0]["rmse"].get<double>(), 0.1, 1e-6);
+  EXPECT_NEAR(j["channels"][0]["max_abs"].get<double>(), 0.1, 1e-6);
+  EXPECT_EQ(j["channels"][1]["rel_mse"].get<double>(), 0.0);
+  EXPECT_NEAR(j["total"]["rel_mse"].get<double>(), 0.01 / 1.01 / 3.0, 1e-6);
+  EXPECT_NEAR(j["total"]["mean_rel_error"].get<double>(), 0.1 / 1.01 / 3.0, 1e-6);
+  EXPECT_EQ(j["pixels"], 32);
+  EXPECT_EQ(j["non_finite"], 0);
+  EXPECT_EQ(j["test"]["sample_metadata"]["sgbounce:spp"], 16);
+  EXPECT_EQ(j["reference"]["sample_metadata"]["sgbounce:reference:spp"], 4096);
+  EXPECT_EQ(j["error_image"]["metric"], "relative");
+  EXPECT_EQ(j["error_image"]["lower"].get<double>(), 1e-3);
+  EXPECT_TRUE(j["passed"].get<bool>());
+}
+
+TEST(CompareTool, TotalRelMseAboveTheThresholdGivesExitCode3) {
+  const std::string dir = compare_dir("threshold");
+  const ComparePair p = write_compare_pair(dir);
+  const std::string json_path = dir + "/metrics.json";
+  ToolRun over = run(kCompare + " " + p.test + " " + p.reference + " --threshold-relmse 0.001 --json " + json_path);
+  EXPECT_EQ(over.exit_code, 3) << over.output;
+  EXPECT_TRUE(contains(over.output, "above the threshold")) << over.output;
+  std::ifstream f(json_path);
+  ASSERT_TRUE(f) << "the JSON is written even over the threshold";
+  EXPECT_FALSE(nlohmann::json::parse(f)["passed"].get<bool>());
+
+  ToolRun within = run(kCompare + " " + p.test + " " + p.reference + " --threshold-relmse 0.004");
+  EXPECT_EQ(within.exit_code, 0) << within.output;
+  EXPECT_TRUE(contains(within.output, "within the threshold")) << within.output;
+  EXPECT_TRUE(contains(run(kCompare + " --help").output, "3 total relMSE above --threshold-relmse"));
+}
+
+TEST(CompareTool, MatchesChannelsByNameAndRestrictsToTheMask) {
+  const std::string dir = compare_dir("channels_mask");
+  // The AOV sits at another index in each file (the reference also has A), so only matching by name
+  // pairs it correctly: diffuse.R differs by 0.5 against 1 (relMSE 0.25 / 1.01), R by nothing.
+  const std::string test = dir + "/test.exr", reference = dir + "/reference.exr";
+  write_exr(test, filled(4, 2, {1.0f, 1.0f, 1.0f, 1.5f}), {}, ExrWriteOptions{false, {"R", "G", "B", "diffuse.R"}});
+  write_exr(reference, filled(4, 2, {1.0f, 1.0f, 1.0f, 9.0f, 1.0f}), {},
+            ExrWriteOptions{false, {"R", "G", "B", "A", "diffuse.R"}});
+  const std::string json_path = dir + "/metrics.json";
+  ToolRun r = run(kCompare + " " + test + " " + reference + " --channels diffuse.R,R --json " + json_path);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  nlohmann::json j = nlohmann::json::parse(std::ifstream(json_path));
+  ASSERT_EQ(j["channels"].size(), 2u);
+  EXPECT_EQ(j["channels"][0]["name"], "diffuse.R");
+  EXPECT_NEAR(j["channels"][0]["rel_mse"].get<double>(), 0.25 / 1.01, 1e-6);
+  EXPECT_EQ(j["channels"][1]["rel_mse"].get<double>(), 0.0);
+
+  // Without R, G, B in both, the default is every channel the files share.
+  const std::string aov_only = dir + "/aov_only.exr";
+  write_exr(aov_only, filled(4, 2, {1.0f}), {}, ExrWriteOptions{false, {"diffuse.R"}});
+  r = run(kCompare + " " + test + " " + aov_only + " --json " + json_path);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  j = nlohmann::json::parse(std::ifstream(json_path));
+  ASSERT_EQ(j["channels"].size(), 1u);
+  EXPECT_EQ(j["channels"][0]["name"], "diffuse.R");
+
+  // A mask in its second channel that keeps the left half, where the test differs; the right half
+  // (outside) would add a huge error.
+  ImageF test_rgb = filled(4, 2, {1.0f, 1.0f, 1.0f});
+  ImageF mask(4, 2, 2);
+  for (uint32_t y = 0; y < 2; ++y)
+    for (uint32_t x = 0; x < 4; ++x) {
+      test_rgb.at(x, y, 0) = x < 2 ? 1.1f : 100.0f;
+      mask.at(x, y, 0) = 0.0f;  // channel "junk": would exclude everything
+      mask.at(x, y, 1) = x < 2 ? 1.0f : 0.0f;
+    }
+  const std::string masked_test = dir + "/masked_test.exr", mask_path = dir + "/mask.exr";
+  write_exr(masked_test, test_rgb);
+  write_exr(mask_path, mask, {}, ExrWriteOptions{false, {"junk", "keep"}});
+  const std::string png = dir + "/masked.png";
+  r = run(kCompare + " " + masked_test + " " + reference + " --mask " + mask_path + " --mask-channel keep --json " +
+          json_path + " --error-image " + png + " --metric signed");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(contains(r.output, "4 of 8 pixels included")) << r.output;
+  j = nlohmann::json::parse(std::ifstream(json_path));
+  EXPECT_EQ(j["pixels"], 4);
+  EXPECT_NEAR(j["channels"][0]["rel_mse"].get<double>(), 0.01 / 1.01, 1e-6);
+  EXPECT_EQ(j["mask"]["channel"], "keep");
+  EXPECT_EQ(j["error_image"]["metric"], "signed");
+  EXPECT_EQ(png_size(png), (std::pair<uint32_t, uint32_t>{4, 2 + 2 + 12}));
+
+  // Its first channel is the default, and it excludes every pixel: an input error.
+  r = run(kCompare + " " + masked_test + " " + reference + " --mask " + mask_path);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(contains(r.output, "'junk' is > 0.5 nowhere")) << r.output;
+}
+
+TEST(CompareTool, BadInputExitsWith2AndWritesNothing) {
+  const std::string dir = compare_dir("bad_input");
+  const ComparePair p = write_compare_pair(dir);
+  const std::string small = dir + "/small.exr", text = dir + "/text.exr", png = dir + "/never.png",
+                    json_path = dir + "/never.json";
+  write_exr(small, filled(4, 4, {1.0f, 1.0f, 1.0f}));
+  std::ofstream(text) << "not an image\n";
+  const std::string outputs = " --error-image " + png + " --json " + json_path;
+  struct Case {
+    std::string args, expected;
+  };
+  const std::vector<Case> cases = {
+      {p.test + " " + small, "is 4x4"},                                    // size mismatch
+      {p.test + " " + p.reference + " --channels R,Z", "channel 'Z' is not in the test"},
+      {p.test + " " + dir + "/missing.exr", "does not exist"},
+      {text + " " + p.reference, "not a valid OpenEXR file"},
+      {p.test + " " + p.reference + " --mask " + small, "mask"},           // mask of another size
+      {p.test + " " + p.reference + " --mask " + p.reference + " --mask-channel Q", "channel 'Q' is not in the mask"},
+      {p.test + " " + p.reference + " --metric squared", "--metric"},
+      {p.test + " " + p.reference + " --range 1 0.5", "0 < LO < HI"},
+      {p.test + " " + p.reference + " --range 0 1", "0 < LO < HI"},
+      {p.test + " " + p.reference + " --threshold-relmse -1", "--threshold-relmse"},
+      {p.test, "reference"},                                               // missing positional
+  };
+  for (const Case& c : cases) {
+    ToolRun r = run(kCompare + " " + c.args + outputs);
+    EXPECT_EQ(r.exit_code, 2) << c.args << "\n" << r.output;
+    EXPECT_TRUE(contains(r.output, c.expected)) << "expected \"" << c.expected << "\" for " << c.args << "\n" << r.output;
+    EXPECT_FALSE(fs::exists(png)) << c.args;
+    EXPECT_FALSE(fs::exists(json_path)) << c.args;
+  }
+  ToolRun r = run(kCompare + " " + p.test + " " + p.reference + " --error-image " + dir + "/error.jpg");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(contains(r.output, ".png")) << r.output;
+  // Nothing but the inputs is left, temporary files included.
+  std::vector<std::string> names;
+  for (const auto& entry : fs::directory_iterator(dir)) names.push_back(entry.path().filename().string());
+  std::sort(names.begin(), names.end());
+  EXPECT_EQ(names, (std::vector<std::string>{"reference.exr", "small.exr", "test.exr", "text.exr"}));
 }
 
 }  // namespace
