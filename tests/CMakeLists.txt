@@ -58,12 +58,13 @@ sgb_add_test(golden_test golden golden/golden_test.cpp)
 target_link_libraries(golden_test PRIVATE sgb_engine)
 
 sgb_add_test(tools_test tools tools/tools_test.cpp)
-target_link_libraries(tools_test PRIVATE sgb_image nlohmann_json::nlohmann_json)
+target_link_libraries(tools_test PRIVATE sgb_image OpenImageIO::OpenImageIO nlohmann_json::nlohmann_json)  # OIIO: reads PNGs back
 target_compile_definitions(tools_test PRIVATE
   SGB_RENDER_EXE="$<TARGET_FILE:sgb_render>"
   SGB_TIME_EXE="$<TARGET_FILE:sgb_time>"
-  SGB_COMPARE_EXE="$<TARGET_FILE:sgb_compare>")
-add_dependencies(tools_test sgb_render sgb_time sgb_compare)
+  SGB_COMPARE_EXE="$<TARGET_FILE:sgb_compare>"
+  SGB_REFERENCE_EXE="$<TARGET_FILE:sgb_reference_tool>")
+add_dependencies(tools_test sgb_render sgb_time sgb_compare sgb_reference_tool)
 
 sgb_add_test(gpu_gbuffer_test gpu gpu/gbuffer_test.cpp)
 target_link_libraries(gpu_gbuffer_test PRIVATE sgb_engine)
@@ -74,3 +75,6 @@ target_link_libraries(manifest_test PRIVATE sgb_engine)
 # The reference path tracer against closed forms (CPU only).
 sgb_add_test(reference_test unit reference/brdf_test.cpp reference/tracer_test.cpp)
 target_link_libraries(reference_test PRIVATE sgb_reference)
+
+sgb_add_test(gpu_reference_agreement_test gpu gpu/reference_agreement_test.cpp)
+target_link_libraries(gpu_reference_agreement_test PRIVATE sgb_reference)

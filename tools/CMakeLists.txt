@@ -26,3 +26,7 @@ set_target_properties(sgb_bench_rays PROPERTIES OUTPUT_NAME bench_rays)
 add_executable(sgb_reference_tool reference.cpp)
 target_link_libraries(sgb_reference_tool PRIVATE sgb_tool_common sgb_reference)
 set_target_properties(sgb_reference_tool PROPERTIES OUTPUT_NAME reference)
+
+add_executable(sgb_bench_reference bench_reference.cpp)
+target_link_libraries(sgb_bench_reference PRIVATE sgb_tool_common sgb_reference)
+set_target_properties(sgb_bench_reference PROPERTIES OUTPUT_NAME bench_reference)

@@ -3,9 +3,12 @@
 // max abs error, pixel and non-finite counts. Prints a table and each file's sample-count metadata;
 // optionally writes the numbers as JSON and a false-colour error image (engine/image/error_image.h)
 // for people. Channels are matched by name, so the two files may store them in different orders.
+// The test image may hold NaN or Inf texels: they are counted (and printed) as errors, make the
+// metrics of their channels and the total infinite (null in the JSON) and show magenta in the error
+// image; the reference and the mask must be finite.
 // Exit codes: 0 compared; 2 bad flags or input (missing or foreign file, size mismatch, missing
-// channel), nothing written; 3 the total relMSE is above --threshold-relmse (the outputs are written);
-// 1 anything else.
+// channel, non-finite reference or mask), nothing written; 3 the total relMSE is above
+// --threshold-relmse (the outputs are written); 1 anything else.
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 #include <unistd.h>
@@ -37,7 +40,29 @@ struct InputFile {
   ExrContents exr;
 };
 
-InputFile read_input(const std::string& role, const std::string& path) { return {role, path, read_exr(path)}; }
+// The test image may hold NaN or Inf: they are what compare is there to find, and compare_images
+// counts them as errors (infinite metrics, magenta in the error image). The reference and the mask
+// must be finite.
+InputFile read_input(const std::string& role, const std::string& path) {
+  ExrReadOptions options;
+  options.allow_non_finite = role != "mask";
+  InputFile file{role, path, read_exr(path, options)};
+  if (role == "reference") {
+    const std::vector<float>& texels = file.exr.image.texels;
+    const auto is_bad = [](float v) { return !std::isfinite(v); };
+    const auto first_bad = std::find_if(texels.begin(), texels.end(), is_bad);
+    if (first_bad != texels.end()) {
+      const size_t channels = file.exr.image.channels, width = file.exr.image.width;
+      const size_t index = size_t(first_bad - texels.begin()), pixel = index / channels;
+      throw InputError(fmt::format("the reference {} has {} NaN or Inf texel values (of {}; the first at pixel ({}, "
+                                   "{}), channel '{}'); a reference must be finite. Render or fix the reference (NaN "
+                                   "and Inf are accepted, and counted as errors, only in the test image)",
+                                   path, std::count_if(first_bad, texels.end(), is_bad), texels.size(),
+                                   pixel % width, pixel / width, file.exr.channel_names[index % channels]));
+    }
+  }
+  return file;
+}
 
 std::optional<uint32_t> index_of(const std::vector<std::string>& names, const std::string& name) {
   const auto it = std::find(names.begin(), names.end(), name);
@@ -223,7 +248,8 @@ int main(int argc, char** argv) {
   app.footer(
       "Exit codes: 0 compared (and within --threshold-relmse); 3 total relMSE above --threshold-relmse (the table, "
       "JSON and error image are still written); 2 bad flags or input (missing or non-EXR file, size mismatch, "
-      "missing channel), nothing written; 1 other failures.");
+      "missing channel, NaN/Inf in the reference or mask), nothing written; 1 other failures. NaN/Inf in the test "
+      "image are counted as errors (infinite metrics, magenta in the error image).");
   app.set_version_flag("--version", SGB_VERSION);
 
   return tools::run(app, argc, argv, [&]() -> int {

@@ -250,6 +250,13 @@ void write_png_preview(const std::string& path, const ImageF& image, float expos
 }
 
 ExrContents read_exr(const std::string& path, uint64_t max_pixels) {
+  ExrReadOptions options;
+  options.max_pixels = max_pixels;
+  return read_exr(path, options);
+}
+
+ExrContents read_exr(const std::string& path, const ExrReadOptions& options) {
+  const uint64_t max_pixels = options.max_pixels;
   std::error_code ec;
   if (!fs::exists(path, ec)) {
     throw InputError(fmt::format("cannot read EXR '{}': the file does not exist; check the path", path));
@@ -303,7 +310,9 @@ ExrContents read_exr(const std::string& path, uint64_t max_pixels) {
   in->close();
 
   const auto& texels = contents.image.texels;
-  const auto first_bad = std::find_if(texels.begin(), texels.end(), [](float v) { return !std::isfinite(v); });
+  const auto first_bad = options.allow_non_finite
+                             ? texels.end()
+                             : std::find_if(texels.begin(), texels.end(), [](float v) { return !std::isfinite(v); });
   if (first_bad != texels.end()) {
     const auto bad = std::count_if(first_bad, texels.end(), [](float v) { return !std::isfinite(v); });
     const size_t index = size_t(first_bad - texels.begin());

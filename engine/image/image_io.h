@@ -34,11 +34,20 @@ struct ExrContents {
   std::vector<ImageAttribute> metadata;  // every attribute OIIO reports, as strings/ints/floats
 };
 
+struct ExrReadOptions {
+  uint64_t max_pixels = uint64_t(1) << 26;  // checked against the header before allocating
+  // Accept NaN and Inf texels (returned as they are) instead of throwing. For images under test,
+  // whose non-finite values are errors to count (compare); references and golden images stay finite.
+  bool allow_non_finite = false;
+};
+
 // Reads an EXR (only EXR: the format is checked before decoding). Caps the size at
-// max_pixels before allocating, rejects deep images, and reports non-finite texels as an error
-// (the caller decides what a valid file is: golden images must be finite). Reads the first
-// subimage at full resolution; more than 64 channels is treated as a corrupt header.
-// Throws sgb::InputError for a missing, foreign, corrupt, deep, oversized or non-finite file.
-ExrContents read_exr(const std::string& path, uint64_t max_pixels = uint64_t(1) << 26);
+// max_pixels before allocating, rejects deep images, and by default reports non-finite texels as
+// an error (the caller decides what a valid file is: golden images must be finite). Reads the
+// first subimage at full resolution; more than 64 channels is treated as a corrupt header.
+// Throws sgb::InputError for a missing, foreign, corrupt, deep, oversized or (unless
+// allow_non_finite) non-finite file.
+ExrContents read_exr(const std::string& path, const ExrReadOptions& options);
+ExrContents read_exr(const std::string& path, uint64_t max_pixels = ExrReadOptions{}.max_pixels);
 
 }  // namespace sgb

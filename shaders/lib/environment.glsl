@@ -7,10 +7,33 @@
 
 const float SGB_PI = 3.14159265358979323846;
 
+// atan2 to a few float ULPs. Vulkan lets the built-in atan be off by 4096 ULPs (acos inherits it),
+// and lavapipe's is: up to ~1e-3 rad, a sixth of a 1k map's texel, which moved the background
+// by 0.5-3% against the reference tracer (tests/gpu/reference_agreement_test.cpp). Range
+// reduction to |a| <= tan(pi/12) by atan(a) = pi/6 + atan((sqrt(3) a - 1) / (a + sqrt(3))), then
+// the Taylor series to a^11 (truncation below 5e-8 rad).
+float sgb_atan2(float y, float x) {
+  float ax = abs(x), ay = abs(y);
+  float hi = max(ax, ay), lo = min(ax, ay);
+  if (hi == 0.0) return 0.0;
+  float a = lo / hi;
+  float base = 0.0;
+  if (a > 0.26794919) {  // tan(pi / 12)
+    a = (1.7320508 * a - 1.0) / (a + 1.7320508);
+    base = SGB_PI / 6.0;
+  }
+  float a2 = a * a;
+  float t = base + a * (1.0 + a2 * (-1.0 / 3.0 + a2 * (1.0 / 5.0 + a2 * (-1.0 / 7.0 + a2 * (1.0 / 9.0 + a2 * (-1.0 / 11.0))))));
+  if (ay > ax) t = 0.5 * SGB_PI - t;
+  if (x < 0.0) t = SGB_PI - t;
+  return y < 0.0 ? -t : t;
+}
+
 vec2 sgb_equirect_uv(vec3 d) {
-  float u = atan(d.x, -d.z) * (0.5 / SGB_PI);
+  float u = sgb_atan2(d.x, -d.z) * (0.5 / SGB_PI);
   u = u - floor(u);
-  float v = acos(clamp(d.y, -1.0, 1.0)) * (1.0 / SGB_PI);
+  // acos(d.y) as atan2(|d.xz|, d.y): accurate at the poles too.
+  float v = sgb_atan2(length(d.xz), d.y) * (1.0 / SGB_PI);
   return vec2(u, v);
 }
 

@@ -1,15 +1,22 @@
 // The command-line tools as people and scripts use them: exit codes, usage on bad flags, the
 // EXR that render writes (with its metadata), the table and JSON of time, and compare's numbers,
-// error image and exit codes.
+// error image and exit codes, and the reference path tracer's EXR, determinism, cache and flags.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <OpenImageIO/imageio.h>
+
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
+#include <optional>
+#include <sstream>
 #include <string>
 
 #include "image/image_io.h"
@@ -45,6 +52,7 @@ std::string out_dir() {
 const std::string kRender = SGB_RENDER_EXE;
 const std::string kTime = SGB_TIME_EXE;
 const std::string kCompare = SGB_COMPARE_EXE;
+const std::string kReference = SGB_REFERENCE_EXE;
 
 TEST(RenderTool, UnknownFlagGivesErrorUsageAndExitCode2) {
   ToolRun r = run(kRender + " --no-such-flag");
@@ -350,6 +358,299 @@ TEST(CompareTool, BadInputExitsWith2AndWritesNothing) {
   for (const auto& entry : fs::directory_iterator(dir)) names.push_back(entry.path().filename().string());
   std::sort(names.begin(), names.end());
   EXPECT_EQ(names, (std::vector<std::string>{"reference.exr", "small.exr", "test.exr", "text.exr"}));
+}
+
+
+// The RGB bytes of a PNG, row 0 at the top (empty when OIIO cannot read it).
+std::vector<uint8_t> png_rgb(const std::string& path, uint32_t& width, uint32_t& height) {
+  auto in = OIIO::ImageInput::open(path);
+  if (!in) return {};
+  const OIIO::ImageSpec& spec = in->spec();
+  width = uint32_t(spec.width);
+  height = uint32_t(spec.height);
+  std::vector<uint8_t> bytes(size_t(width) * height * 3);
+  if (spec.nchannels < 3 || !in->read_image(0, 0, 0, 3, OIIO::TypeUInt8, bytes.data())) return {};
+  return bytes;
+}
+
+// The line of compare's table that starts with `name`.
+std::string table_row(const std::string& output, const std::string& name) {
+  std::istringstream lines(output);
+  for (std::string line; std::getline(lines, line);)
+    if (line.rfind(name + " ", 0) == 0) return line;
+  return {};
+}
+
+TEST(CompareTool, NonFiniteTestTexelsAreCountedAsErrorsAndShownMagenta) {
+  const std::string dir = compare_dir("non_finite_test");
+  const ComparePair p = write_compare_pair(dir);
+  ImageF test = filled(8, 4, {1.1f, 1.0f, 1.0f, 0.0f});
+  test.at(3, 1, 0) = std::numeric_limits<float>::quiet_NaN();
+  test.at(6, 2, 2) = std::numeric_limits<float>::infinity();
+  const std::string nan_test = dir + "/nan_test.exr";
+  write_exr(nan_test, test);
+  const std::string png = dir + "/error.png", json_path = dir + "/metrics.json";
+  ToolRun r = run(kCompare + " " + nan_test + " " + p.reference + " --threshold-relmse 1 --error-image " + png +
+                  " --json " + json_path);
+  EXPECT_EQ(r.exit_code, 3) << "NaN never passes a threshold\n" << r.output;
+  EXPECT_TRUE(contains(r.output, "non-finite test texels: 2")) << r.output;
+  const std::string total = table_row(r.output, "total");
+  ASSERT_FALSE(total.empty()) << r.output;
+  // RMSE, relMSE, mean relative error and max abs error are all infinite.
+  std::istringstream fields(total);
+  std::string name, rmse, rel_mse, mean_rel, max_abs;
+  fields >> name >> rmse >> rel_mse >> mean_rel >> max_abs;
+  EXPECT_EQ(rel_mse, "inf") << total;
+  EXPECT_EQ(rmse, "inf") << total;
+  EXPECT_EQ(max_abs, "inf") << total;
+  // G has no bad texel: its metrics stay finite (relMSE 0).
+  EXPECT_FALSE(contains(table_row(r.output, "G"), "inf")) << r.output;
+  EXPECT_TRUE(contains(r.output, "above the threshold")) << r.output;
+
+  std::ifstream f(json_path);
+  ASSERT_TRUE(f) << json_path;
+  const nlohmann::json j = nlohmann::json::parse(f);
+  EXPECT_EQ(j["non_finite"], 2);
+  EXPECT_TRUE(j["total"]["rel_mse"].is_null()) << j.dump(2);
+  EXPECT_FALSE(j["passed"].get<bool>());
+
+  uint32_t w = 0, h = 0;
+  const std::vector<uint8_t> rgb = png_rgb(png, w, h);
+  ASSERT_EQ(rgb.size(), size_t(8) * (4 + 2 + 12) * 3) << png;
+  const auto is_magenta = [&](uint32_t x, uint32_t y) {
+    const uint8_t* px = &rgb[(size_t(y) * w + x) * 3];
+    return px[0] == 255 && px[1] == 0 && px[2] == 255;
+  };
+  for (uint32_t y = 0; y < 4; ++y)
+    for (uint32_t x = 0; x < 8; ++x)
+      EXPECT_EQ(is_magenta(x, y), (x == 3 && y == 1) || (x == 6 && y == 2)) << "pixel (" << x << ", " << y << ")";
+
+  // Without a threshold the comparison itself succeeds.
+  r = run(kCompare + " " + nan_test + " " + p.reference);
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(contains(r.output, "non-finite test texels: 2")) << r.output;
+}
+
+TEST(CompareTool, NonFiniteReferenceIsAnInputErrorAndWritesNothing) {
+  const std::string dir = compare_dir("non_finite_reference");
+  const ComparePair p = write_compare_pair(dir);
+  ImageF reference = filled(8, 4, {1.0f, 1.0f, 1.0f, 1.0f});
+  reference.at(5, 2, 1) = std::numeric_limits<float>::quiet_NaN();
+  const std::string nan_reference = dir + "/nan_reference.exr";
+  write_exr(nan_reference, reference);
+  const std::string png = dir + "/never.png", json_path = dir + "/never.json";
+  ToolRun r = run(kCompare + " " + p.test + " " + nan_reference + " --error-image " + png + " --json " + json_path);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(contains(r.output, nan_reference)) << r.output;
+  EXPECT_TRUE(contains(r.output, "a reference must be finite")) << r.output;
+  EXPECT_TRUE(contains(r.output, "pixel (5, 2), channel 'G'")) << r.output;
+  EXPECT_FALSE(fs::exists(png));
+  EXPECT_FALSE(fs::exists(json_path));
+  // A non-finite mask is rejected too.
+  r = run(kCompare + " " + p.test + " " + p.reference + " --mask " + nan_reference + " --json " + json_path);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(contains(r.output, "NaN or Inf")) << r.output;
+  EXPECT_FALSE(fs::exists(json_path));
+}
+
+// ---------------------------------------------------------------------------------------------
+// reference (the CPU path tracer). Tiny images and few samples keep each run well under a second
+// of tracing; every run names a cache folder under the test output, never ~/.cache.
+
+// A fresh folder for one reference test.
+std::string reference_dir(const std::string& name) {
+  const fs::path d = fs::path(out_dir()) / "reference" / name;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d.string();
+}
+
+const std::string kReferenceScene = std::string(SGB_SCENES_DIR) + "/bunny.json";
+
+// reference on the bunny at 24x16 with `args` added.
+ToolRun run_reference(const std::string& args) {
+  return run(kReference + " --scene " + kReferenceScene + " --width 24 --height 16 " + args);
+}
+
+const ImageAttribute* attribute(const ExrContents& exr, const std::string& name) {
+  for (const ImageAttribute& a : exr.metadata)
+    if (a.name == name) return &a;
+  return nullptr;
+}
+
+// The R, G, B channels by name, pixel after pixel.
+std::vector<float> rgb_of(const ExrContents& exr) {
+  std::vector<uint32_t> index;
+  for (const char* name : {"R", "G", "B"}) {
+    const auto it = std::find(exr.channel_names.begin(), exr.channel_names.end(), name);
+    EXPECT_NE(it, exr.channel_names.end()) << name;
+    index.push_back(it == exr.channel_names.end() ? 0u : uint32_t(it - exr.channel_names.begin()));
+  }
+  std::vector<float> rgb;
+  for (uint32_t y = 0; y < exr.image.height; ++y)
+    for (uint32_t x = 0; x < exr.image.width; ++x)
+      for (uint32_t c : index) rgb.push_back(exr.image.at(x, y, c));
+  return rgb;
+}
+
+bool bit_identical(const std::vector<float>& a, const std::vector<float>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;
+}
+
+std::vector<std::string> file_names(const std::string& dir) {
+  std::vector<std::string> names;
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) return names;
+  for (const auto& entry : fs::directory_iterator(dir)) names.push_back(entry.path().filename().string());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+TEST(ReferenceTool, WritesAnExrWithEstimateVarianceCoverageAndHeader) {
+  const std::string dir = reference_dir("basic");
+  const std::string out = dir + "/bunny.exr";
+  ToolRun r = run_reference("--spp 4 --seed 7 --mode direct --cache-dir " + dir + "/cache --out " + out);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(contains(r.output, "wrote " + out)) << r.output;
+  ASSERT_TRUE(fs::exists(out));
+  const ExrContents exr = read_exr(out);
+  EXPECT_EQ(exr.image.width, 24u);
+  EXPECT_EQ(exr.image.height, 16u);
+  std::vector<std::string> channels = exr.channel_names;
+  std::sort(channels.begin(), channels.end());
+  EXPECT_EQ(channels, (std::vector<std::string>{"B", "G", "R", "coverage", "variance.B", "variance.G", "variance.R"}));
+
+  const ImageAttribute* spp = attribute(exr, "sgbounce:reference:spp");
+  ASSERT_NE(spp, nullptr);
+  EXPECT_EQ(spp->type, ImageAttribute::Type::Int);
+  EXPECT_EQ(spp->i, 4);
+  const ImageAttribute* mode = attribute(exr, "sgbounce:reference:mode");
+  ASSERT_NE(mode, nullptr);
+  EXPECT_EQ(mode->s, "direct");
+  const ImageAttribute* seed = attribute(exr, "sgbounce:reference:seed");
+  ASSERT_NE(seed, nullptr);
+  EXPECT_EQ(seed->s, "7");
+  const ImageAttribute* time_ms = attribute(exr, "sgbounce:reference:time_ms");
+  ASSERT_NE(time_ms, nullptr);
+  EXPECT_EQ(time_ms->type, ImageAttribute::Type::Float);
+  EXPECT_GE(time_ms->f, 0.0);
+  const ImageAttribute* rays = attribute(exr, "sgbounce:reference:rays");
+  ASSERT_NE(rays, nullptr);
+  // Pixel-centre camera rays are traced once per pixel (not per sample), then shadow and bounce rays.
+  EXPECT_GT(rays->f, 24.0 * 16.0) << "at least one camera ray per pixel, and more where the bunny is";
+  const ImageAttribute* version = attribute(exr, "sgbounce:version");
+  ASSERT_NE(version, nullptr);
+  EXPECT_FALSE(version->s.empty());
+
+  // The bunny sits in the middle of the frame against the sky: coverage is 1 there, 0 in a corner,
+  // and the estimate is positive (the sky is seen or reflected everywhere).
+  const uint32_t coverage = uint32_t(std::find(exr.channel_names.begin(), exr.channel_names.end(), "coverage") -
+                                     exr.channel_names.begin());
+  EXPECT_EQ(exr.image.at(12, 8, coverage), 1.0f);
+  EXPECT_EQ(exr.image.at(0, 0, coverage), 0.0f);
+  for (float v : rgb_of(exr)) EXPECT_GE(v, 0.0f);
+}
+
+TEST(ReferenceTool, SameSeedIsBitIdenticalAndAnotherSeedDiffers) {
+  const std::string dir = reference_dir("seed");
+  const std::string cache = " --cache-dir " + dir + "/cache";
+  const std::string a = dir + "/a.exr", b = dir + "/b.exr", c = dir + "/c.exr";
+  for (const auto& [out, seed] : {std::pair{a, "3"}, std::pair{b, "3"}, std::pair{c, "4"}}) {
+    ToolRun r = run_reference(std::string("--spp 4 --no-cache --seed ") + seed + cache + " --out " + out);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_FALSE(contains(r.output, "from the cache")) << r.output;
+  }
+  const std::vector<float> rgb_a = rgb_of(read_exr(a)), rgb_b = rgb_of(read_exr(b)), rgb_c = rgb_of(read_exr(c));
+  ASSERT_EQ(rgb_a.size(), size_t(24) * 16 * 3);
+  EXPECT_TRUE(bit_identical(rgb_a, rgb_b));
+  EXPECT_FALSE(bit_identical(rgb_a, rgb_c)) << "seed 4 gives the same image as seed 3";
+  EXPECT_TRUE(file_names(dir + "/cache").empty()) << "--no-cache wrote to the cache";
+}
+
+TEST(ReferenceTool, SecondIdenticalRunIsAnsweredFromTheCache) {
+  const std::string dir = reference_dir("cache");
+  const std::string cache = dir + "/cache";
+  const std::string first = dir + "/first.exr", second = dir + "/second.exr";
+  const std::string args = "--spp 4 --seed 5 --cache-dir " + cache;
+  ToolRun r1 = run_reference(args + " --out " + first);
+  ASSERT_EQ(r1.exit_code, 0) << r1.output;
+  EXPECT_FALSE(contains(r1.output, "from the cache")) << r1.output;
+  ToolRun r2 = run_reference(args + " --out " + second);
+  ASSERT_EQ(r2.exit_code, 0) << r2.output;
+  EXPECT_TRUE(contains(r2.output, "from the cache")) << r2.output;
+
+  const ExrContents a = read_exr(first), b = read_exr(second);
+  EXPECT_EQ(a.channel_names, b.channel_names);
+  EXPECT_TRUE(bit_identical(a.image.texels, b.image.texels)) << "estimate, variance and coverage all come back";
+  EXPECT_EQ(attribute(b, "sgbounce:reference:spp")->i, 4);
+  EXPECT_EQ(attribute(a, "sgbounce:reference:cached")->i, 0);
+  EXPECT_EQ(attribute(b, "sgbounce:reference:cached")->i, 1);
+
+  const std::vector<std::string> names = file_names(cache);
+  ASSERT_EQ(names.size(), 1u) << "one render, one cache entry, no temporary files";
+  EXPECT_EQ(fs::path(names[0]).extension(), ".exr") << names[0];
+  EXPECT_FALSE(contains(names[0], ".tmp")) << names[0];
+}
+
+TEST(ReferenceTool, TimeBudgetWithoutSppRendersAtLeastOneSampleAndIsNotCached) {
+  const std::string dir = reference_dir("budget");
+  const std::string cache = dir + "/cache";
+  const std::string out = dir + "/budget.exr";
+  for (int run_index = 0; run_index < 2; ++run_index) {
+    fs::remove(out);
+    ToolRun r = run_reference("--time-budget 0.3 --cache-dir " + cache + " --out " + out);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_FALSE(contains(r.output, "from the cache")) << "run " << run_index << "\n" << r.output;
+    ASSERT_TRUE(fs::exists(out));
+    const ExrContents exr = read_exr(out);
+    const ImageAttribute* spp = attribute(exr, "sgbounce:reference:spp");
+    ASSERT_NE(spp, nullptr);
+    EXPECT_GE(spp->i, 1);
+    EXPECT_EQ(attribute(exr, "sgbounce:reference:key"), nullptr) << "a budgeted render has no cache key";
+  }
+  for (const std::string& name : file_names(cache))
+    EXPECT_NE(fs::path(name).extension(), ".exr") << "a budgeted render was cached: " << name;
+}
+
+TEST(ReferenceTool, BadInputExitsWith2AndWritesNothing) {
+  const std::string dir = reference_dir("bad_input");
+  const std::string cache = " --cache-dir " + dir + "/cache";
+  const std::string out = dir + "/never.exr";
+  struct Case {
+    std::string command, expected, never;  // `never`: a file that must not exist afterwards
+  };
+  const std::vector<Case> cases = {
+      {kReference + " --scene " + kReferenceScene + " --width 24 --height 16 --spp 4 --mode bogus" + cache +
+           " --out " + out,
+       "direct, indirect, combined or full", out},
+      {kReference + " --scene " + kReferenceScene + " --width 24 --height 16 --spp 4" + cache + " --out " + dir +
+           "/never.png",
+       ".exr", dir + "/never.png"},
+      {kReference + " --scene " + dir + "/no_such_scene.json --width 24 --height 16 --spp 4" + cache + " --out " + out,
+       dir + "/no_such_scene.json", out},
+      {kReference + " --scene " + kReferenceScene + " --width 24 --height 16 --spp 4 --sampling bogus" + cache +
+           " --out " + out,
+       "mis, light or brdf", out},
+  };
+  for (const Case& c : cases) {
+    ToolRun r = run(c.command);
+    EXPECT_EQ(r.exit_code, 2) << c.command << "\n" << r.output;
+    EXPECT_TRUE(contains(r.output, c.expected)) << "expected \"" << c.expected << "\" for " << c.command << "\n"
+                                                << r.output;
+    EXPECT_FALSE(fs::exists(c.never)) << c.command;
+  }
+  EXPECT_TRUE(file_names(dir + "/cache").empty()) << "nothing was rendered, so nothing was cached";
+  // Nothing but the (possibly empty) cache folder is left, temporary files included.
+  for (const std::string& name : file_names(dir)) EXPECT_EQ(name, "cache");
+}
+
+TEST(ReferenceTool, FullModeWithMaxDepthZeroIsRejected) {
+  const std::string dir = reference_dir("max_depth");
+  const std::string out = dir + "/never.exr";
+  ToolRun r = run_reference("--spp 4 --mode full --max-depth 0 --cache-dir " + dir + "/cache --out " + out);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(contains(r.output, "--max-depth")) << r.output;
+  EXPECT_FALSE(fs::exists(out));
 }
 
 }  // namespace

@@ -386,6 +386,42 @@ TEST(ReadExr, RejectsNonFiniteTexelsSayingHowMany) {
   EXPECT_CONTAINS(message, "pixel (2, 1), channel 'R'");
 }
 
+TEST(ReadExr, AllowNonFiniteReturnsNaNAndInfTexelsAsTheyAre) {
+  const fs::path dir = test_dir();
+  ImageF image = ramp_image(5, 4, 3);
+  image.at(2, 1, 0) = kNaN;
+  image.at(4, 3, 2) = kInf;
+  image.at(0, 3, 1) = -kInf;
+  const std::string path = (dir / "nan.exr").string();
+  write_exr(path, image, {ImageAttribute::integer("sgbounce:spp", 3)});
+
+  ExrReadOptions options;
+  options.allow_non_finite = true;
+  const ExrContents read = read_exr(path, options);
+  ASSERT_EQ(read.image.texels.size(), image.texels.size());
+  EXPECT_EQ(read.channel_names, (std::vector<std::string>{"R", "G", "B"}));
+  EXPECT_TRUE(std::isnan(read.image.at(2, 1, 0)));
+  EXPECT_EQ(read.image.at(4, 3, 2), kInf);
+  EXPECT_EQ(read.image.at(0, 3, 1), -kInf);
+  size_t non_finite = 0;
+  for (size_t i = 0; i < image.texels.size(); ++i) {
+    if (!std::isfinite(read.image.texels[i])) {
+      ++non_finite;
+      continue;
+    }
+    EXPECT_EQ(read.image.texels[i], image.texels[i]) << "texel " << i;
+  }
+  EXPECT_EQ(non_finite, 3u);
+  EXPECT_EQ(find_attribute(read.metadata, "sgbounce:spp")->i, 3);
+
+  // The default (and the explicit option false) still rejects the file; the size cap still holds.
+  EXPECT_CONTAINS(thrown_message<InputError>([&] { read_exr(path, ExrReadOptions{}); }),
+                  "3 of 60 texel values are NaN or Inf");
+  EXPECT_CONTAINS(thrown_message<InputError>([&] { read_exr(path, ExrReadOptions{.max_pixels = 19, .allow_non_finite = true}); }),
+                  "limit of 19");
+  EXPECT_EQ(read_exr(path, ExrReadOptions{.max_pixels = 20, .allow_non_finite = true}).image.width, 5u);
+}
+
 TEST(ReadExr, RejectsDeepImages) {
   const fs::path dir = test_dir();
   const std::string path = (dir / "deep.exr").string();
