@@ -5,6 +5,7 @@
 // reference_io.h): the same request is answered from the cache without tracing.
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <thread>
 #include <nlohmann/json.hpp>
@@ -51,7 +52,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_flag("--jitter", jitter, "spread each pixel's rays over its area (box filter) instead of the pixel centre");
   app.add_flag("--no-background", no_background, "leave the environment seen directly out (black where rays escape)");
-  app.add_option("--threads", threads, "tracing threads (default: all cores)");
+  app.add_option("--threads", threads, "tracing threads (default 0: all cores)")->check(CLI::Range(0u, 1024u));
   app.add_option("--cache-dir", cache_dir, "cache of fixed-spp renders (default: $SGB_CACHE_DIR/reference, else "
                                            "~/.cache/sgbounce/reference)");
   app.add_flag("--no-cache", no_cache, "neither read nor write the cache");
@@ -70,14 +71,16 @@ int main(int argc, char** argv) {
     st.background = !no_background;
     st.threads = threads;
 
+    // Flags first, so that a bad one costs no scene load.
+    if (!out.empty() && fs::path(out).extension() != ".exr")
+      throw InputError(fmt::format("--out {}: the output must be an .exr file", out));
+    if (!preview.empty() && fs::path(preview).extension() != ".png")
+      throw InputError(fmt::format("--preview {}: the preview must be a .png file", preview));
     tools::LoadedScene loaded = tools::load_scene_and_environment(scene, width, height);
     const SceneManifest& m = loaded.manifest;
     st.width = m.width;
     st.height = m.height;
     if (out.empty()) out = (fs::path("out") / fmt::format("{}-reference-{}.exr", m.name, mode_name)).string();
-    if (fs::path(out).extension() != ".exr") throw InputError(fmt::format("--out {}: the output must be an .exr file", out));
-    if (!preview.empty() && fs::path(preview).extension() != ".png")
-      throw InputError(fmt::format("--preview {}: the preview must be a .png file", preview));
     for (const std::string& p : {out, preview})
       if (!p.empty() && fs::path(p).has_parent_path()) fs::create_directories(fs::path(p).parent_path());
 
@@ -105,7 +108,7 @@ int main(int argc, char** argv) {
                  image.time_ms * 1e-3);
     } else {
       fmt::print("  traced in {:.2f} s: {} rays, {:.2f} Mrays/s on {} thread(s)\n", image.time_ms * 1e-3, image.rays,
-                 image.rays_per_second() * 1e-6, st.threads ? st.threads : std::thread::hardware_concurrency());
+                 image.rays_per_second() * 1e-6, st.threads ? st.threads : std::max(1u, std::thread::hardware_concurrency()));
     }
     double mean_var = 0.0, mean_rel_var = 0.0;
     for (size_t i = 0; i < image.variance.texels.size(); ++i) {
