@@ -36,7 +36,7 @@ EnvironmentLight::EnvironmentLight(const ImageF& radiance, double rotation_deg, 
   texels_ = radiance.texels;
 
   const size_t w = width_, h = height_;
-  weights_.assign(w * h, 0.0);
+  std::vector<double> weights(w * h, 0.0);
   for (size_t y = 0; y < h; ++y) {
     const double sin_theta = std::sin(kPi * (double(y) + 0.5) / double(h));
     for (size_t x = 0; x < w; ++x) {
@@ -47,34 +47,53 @@ EnvironmentLight::EnvironmentLight(const ImageF& radiance, double rotation_deg, 
           const double wx = dx == 0 ? 0.75 : 0.125;
           filtered += wx * wy * std::max(0.0, luminance(texel(int64_t(x) + dx, int64_t(y) + dy)));
         }
-      weights_[y * w + x] = filtered * sin_theta;
-      total_weight_ += weights_[y * w + x];
+      weights[y * w + x] = filtered * sin_theta;
+      total_weight_ += weights[y * w + x];
     }
   }
   if (!(total_weight_ > 0.0)) return;
-  // Vose's alias method: scaled probabilities n p_i, split into small (< 1) and large (>= 1)
-  // entries; each small entry is topped up by a large one.
   const size_t n = w * h;
-  alias_.assign(n, AliasEntry{1.0f, 0});
+  pdf_uv_.resize(n);
+  for (size_t i = 0; i < n; ++i) pdf_uv_[i] = weights[i] / total_weight_ * double(n);
+  std::vector<double> row_weights(h, 0.0);
+  for (size_t y = 0; y < h; ++y)
+    for (size_t x = 0; x < w; ++x) row_weights[y] += weights[y * w + x];
+  row_alias_.resize(h);
+  build_alias(row_weights.data(), h, nullptr, row_alias_.data());
+  texel_alias_.resize(n);
+  for (size_t y = 0; y < h; ++y)
+    if (row_weights[y] > 0.0) build_alias(&weights[y * w], w, &pdf_uv_[y * w], &texel_alias_[y * w]);
+}
+
+void EnvironmentLight::build_alias(const double* weights, size_t n, const double* pdfs, AliasEntry* out) {
+  // Vose's method: scaled probabilities n p_i, split into small (< 1) and large (>= 1); each small
+  // entry is topped up by a large one.
+  double total = 0.0;
+  for (size_t i = 0; i < n; ++i) total += weights[i];
   std::vector<double> scaled(n);
   std::vector<uint32_t> small, large;
   for (size_t i = 0; i < n; ++i) {
-    scaled[i] = weights_[i] / total_weight_ * double(n);
+    scaled[i] = weights[i] / total * double(n);
     (scaled[i] < 1.0 ? small : large).push_back(uint32_t(i));
   }
+  const auto pdf = [&](size_t i) { return pdfs ? pdfs[i] : 0.0; };
   while (!small.empty() && !large.empty()) {
     const uint32_t s_i = small.back(), l_i = large.back();
     small.pop_back();
-    alias_[s_i] = AliasEntry{float(scaled[s_i]), l_i};
+    out[s_i] = AliasEntry{pdf(s_i), pdf(l_i), float(scaled[s_i]), l_i};
     scaled[l_i] -= 1.0 - scaled[s_i];
     if (scaled[l_i] < 1.0) {
       large.pop_back();
       small.push_back(l_i);
     }
   }
-  // What is left is 1 up to rounding.
-  for (uint32_t i : large) alias_[i] = AliasEntry{1.0f, i};
-  for (uint32_t i : small) alias_[i] = AliasEntry{1.0f, i};
+  // What is left is 1 up to rounding, except that rounding can strand an empty entry here: it
+  // must never be drawn, so it defers to the heaviest one.
+  const size_t heaviest = size_t(std::max_element(weights, weights + n) - weights);
+  for (uint32_t i : large) out[i] = AliasEntry{pdf(i), pdf(i), 1.0f, i};
+  for (uint32_t i : small)
+    out[i] = weights[i] > 0.0 ? AliasEntry{pdf(i), pdf(i), 1.0f, i}
+                              : AliasEntry{pdf(i), pdf(heaviest), 0.0f, uint32_t(heaviest)};
 }
 
 glm::dvec3 EnvironmentLight::texel(int64_t x, int64_t y) const {
@@ -110,7 +129,7 @@ double EnvironmentLight::pdf_uv(double u, double v) const {
   const size_t y = std::min<size_t>(size_t(v * height_), height_ - 1);
   const double sin_theta = std::sin(kPi * v);
   if (!(sin_theta > 0.0)) return 0.0;
-  return weights_[y * width_ + x] / total_weight_ * double(width_) * double(height_) / (2.0 * kPi * kPi * sin_theta);
+  return pdf_uv_[y * width_ + x] / (2.0 * kPi * kPi * sin_theta);
 }
 
 glm::dvec3 EnvironmentLight::eval(const glm::dvec3& world_dir) const {
@@ -129,22 +148,36 @@ glm::dvec3 EnvironmentLight::eval(const glm::dvec3& world_dir, double& pdf) cons
 EnvironmentLight::Sample EnvironmentLight::sample(double u1, double u2, double u3) const {
   Sample s;
   if (!has_energy()) return s;
-  const size_t n = alias_.size();
-  const double scaled = u1 * double(n);
-  size_t i = std::min(size_t(scaled), n - 1);
-  const double coin = scaled - double(i);  // still uniform: u1 has 53 bits, n < 2^28
-  if (coin >= double(alias_[i].keep)) i = alias_[i].alias;
-  const size_t x = i % width_, y = i / width_;
-  const double u = (double(x) + u2) / double(width_);
+  // u1 picks the row and, from its remaining bits, the texel: 53 bits leave ~34 for the texel.
+  const auto pick = [](const AliasEntry* table, size_t n, double& u) {
+    const double scaled = u * double(n);
+    const size_t i = std::min(size_t(scaled), n - 1);
+    const double coin = scaled - double(i);
+    const bool keep = coin < double(table[i].keep);
+    u = keep ? coin / double(table[i].keep) : (coin - double(table[i].keep)) / (1.0 - double(table[i].keep));
+    u = std::clamp(u, 0.0, std::nextafter(1.0, 0.0));
+    return keep ? i : size_t(table[i].alias);
+  };
+  double u = u1;
+  const size_t y = pick(row_alias_.data(), height_, u);
+  const AliasEntry* row = &texel_alias_[y * width_];
+  const double scaled = u * double(width_);
+  size_t x = std::min(size_t(scaled), size_t(width_) - 1);
+  double pdf_uv = row[x].pdf_self;
+  if (scaled - double(x) >= double(row[x].keep)) {
+    pdf_uv = row[x].pdf_alias;
+    x = row[x].alias;
+  }
+  const double uu = (double(x) + u2) / double(width_);
   const double v = (double(y) + u3) / double(height_);
   const double sin_theta = std::sin(kPi * v);
-  if (!(sin_theta > 0.0) || !(weights_[i] > 0.0)) return Sample{};
+  if (!(sin_theta > 0.0) || !(pdf_uv > 0.0)) return Sample{};
   glm::dvec3 d;
-  equirect_to_direction(u, v, d.x, d.y, d.z);
+  equirect_to_direction(uu, v, d.x, d.y, d.z);
   s.wi = glm::normalize(from_map(d));
-  s.pdf = weights_[i] / total_weight_ * double(n) / (2.0 * kPi * kPi * sin_theta);
+  s.pdf = pdf_uv / (2.0 * kPi * kPi * sin_theta);
   // The radiance at the sampled (u, v) itself: the round trip through atan2 would only add rounding.
-  s.radiance = eval_uv(u, v);
+  s.radiance = eval_uv(uu, v);
   return s;
 }
 

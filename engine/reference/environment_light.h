@@ -4,8 +4,8 @@
 // Radiance is looked up exactly as the renderer does (shaders/lib/environment.glsl): rotation
 // about +Y, the METHOD.md section 5 equirectangular convention, bilinear filtering wrapping in u
 // and clamping in v, times the intensity. Sampling is a piecewise-constant 2D distribution over the
-// texels, drawn with an alias table (Walker 1977, Vose 1991: one table lookup instead of two binary
-// searches through 4 MiB of CDFs, which cost 10% of a direct render), each texel weighted by
+// texels, drawn with two levels of alias tables (row, then texel: constant time; binary searches
+// through 4 MiB of CDFs cost 10% of a direct render), each texel weighted by
 // sin(theta) at its row centre and by the luminance of the bilinear radiance integrated over its area
 // (a 3x3 tent of its neighbours: 9/16 centre, 3/32 edges, 1/64 corners). Because that integral
 // is positive wherever the filtered radiance is, the distribution covers every direction that
@@ -47,16 +47,25 @@ class EnvironmentLight {
   glm::dvec3 texel(int64_t x, int64_t y) const;
   glm::dvec3 eval_uv(double u, double v) const;
   double pdf_uv(double u, double v) const;
+  struct AliasEntry;
+  static void build_alias(const double* weights, size_t n, const double* pdfs, AliasEntry* out);
 
   uint32_t width_ = 0, height_ = 0;
   double cos_a_ = 1.0, sin_a_ = 0.0, intensity_ = 1.0;
   std::vector<float> texels_;
-  std::vector<double> weights_;  // per texel (sin theta included)
+  std::vector<double> pdf_uv_;  // per texel: the density in (u, v) (sin theta included)
+  // Two-level alias tables (Walker 1977, Vose 1991): a row by its total weight, then a texel of
+  // the row. A single table over all texels is drawn uniformly by index, so every sample missed
+  // the cache (24 bytes out of 12 MiB); two levels follow the energy instead: the sun's rows stay
+  // cached. Texel entries carry the pdfs, so one entry is all a sample reads.
   struct AliasEntry {
-    float keep;      // probability of keeping this texel rather than taking the alias
+    double pdf_self;   // texel tables: pdf_uv_ of this texel and of its alias
+    double pdf_alias;
+    float keep;        // probability of keeping this entry rather than taking the alias
     uint32_t alias;
   };
-  std::vector<AliasEntry> alias_;
+  std::vector<AliasEntry> row_alias_;    // height entries
+  std::vector<AliasEntry> texel_alias_;  // height rows of width entries
   double total_weight_ = 0.0;
 };
 
