@@ -6,5 +6,6 @@ sgb_add_shader_library(sgb_shaders
     env_background.comp
     ray_cast.comp
     gbuffer.comp
-    tonemap_preview.comp)
+    tonemap_preview.comp
+    bake_maps.comp)
 target_link_libraries(sgb_shaders PUBLIC glm::glm)

@@ -78,3 +78,15 @@ target_link_libraries(reference_test PRIVATE sgb_reference)
 
 sgb_add_test(gpu_reference_agreement_test gpu gpu/reference_agreement_test.cpp)
 target_link_libraries(gpu_reference_agreement_test PRIVATE sgb_reference)
+
+# The bake service (issue 5).
+sgb_add_test(bake_file_test unit bake/bake_file_test.cpp)
+target_link_libraries(bake_file_test PRIVATE sgb_bake)
+sgb_add_test(cpu_bake_test unit bake/cpu_bake_test.cpp)
+target_link_libraries(cpu_bake_test PRIVATE sgb_bake)
+sgb_add_test(hemisphere_test unit bake/hemisphere_test.cpp)
+target_link_libraries(hemisphere_test PRIVATE sgb_shaders)
+sgb_add_test(pca_test unit bake/pca_test.cpp)
+target_link_libraries(pca_test PRIVATE sgb_bake)
+sgb_add_test(gpu_bake_maps_test gpu gpu/bake_maps_test.cpp)
+target_link_libraries(gpu_bake_maps_test PRIVATE sgb_bake)

@@ -30,3 +30,11 @@ set_target_properties(sgb_reference_tool PROPERTIES OUTPUT_NAME reference)
 add_executable(sgb_bench_reference bench_reference.cpp)
 target_link_libraries(sgb_bench_reference PRIVATE sgb_tool_common sgb_reference)
 set_target_properties(sgb_bench_reference PROPERTIES OUTPUT_NAME bench_reference)
+
+add_executable(sgb_bench_bake bench_bake.cpp)
+target_link_libraries(sgb_bench_bake PRIVATE sgb_tool_common sgb_bake)
+set_target_properties(sgb_bench_bake PROPERTIES OUTPUT_NAME bench_bake)
+
+add_executable(sgb_bench_pca bench_pca.cpp)
+target_link_libraries(sgb_bench_pca PRIVATE sgb_tool_common sgb_bake)
+set_target_properties(sgb_bench_pca PROPERTIES OUTPUT_NAME bench_pca)

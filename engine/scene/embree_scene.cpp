@@ -98,6 +98,34 @@ gpu::RayHit EmbreeScene::intersect(const gpu::Ray& ray) const {
   return gpu::RayHit{rh.ray.tfar, rh.hit.u, rh.hit.v, rh.hit.primID};
 }
 
+void EmbreeScene::intersect8(const gpu::Ray* rays, gpu::RayHit* hits, uint32_t count) const {
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  alignas(32) int valid[8];
+  alignas(32) RTCRayHit8 rh;
+  for (uint32_t i = 0; i < 8; ++i) {
+    const bool on = i < count;
+    valid[i] = on ? -1 : 0;
+    const gpu::Ray& r = rays[on ? i : 0];
+    rh.ray.org_x[i] = r.origin_tmin.x, rh.ray.org_y[i] = r.origin_tmin.y, rh.ray.org_z[i] = r.origin_tmin.z;
+    rh.ray.tnear[i] = r.origin_tmin.w;
+    rh.ray.dir_x[i] = r.direction_tmax.x, rh.ray.dir_y[i] = r.direction_tmax.y, rh.ray.dir_z[i] = r.direction_tmax.z;
+    rh.ray.tfar[i] = r.direction_tmax.w;
+    rh.ray.time[i] = 0.0f;
+    rh.ray.mask[i] = 0xFFFFFFFFu;
+    rh.ray.id[i] = i;
+    rh.ray.flags[i] = 0;
+    rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+    rh.hit.primID[i] = RTC_INVALID_GEOMETRY_ID;
+  }
+  rtcIntersect8(valid, impl_->scene, &context, &rh);
+  for (uint32_t i = 0; i < count; ++i) {
+    if (rh.hit.geomID[i] == RTC_INVALID_GEOMETRY_ID) hits[i] = gpu::RayHit{rays[i].direction_tmax.w, 0.0f, 0.0f, SGB_BVH_INVALID};
+    else hits[i] = gpu::RayHit{rh.ray.tfar[i], rh.hit.u[i], rh.hit.v[i], rh.hit.primID[i]};
+  }
+}
+
 bool EmbreeScene::occluded(const gpu::Ray& ray) const {
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);

@@ -23,6 +23,8 @@ class EmbreeScene {
   gpu::RayHit intersect(const gpu::Ray& ray) const;
   // rtcOccluded1.
   bool occluded(const gpu::Ray& ray) const;
+  // rtcIntersect8: up to 8 coherent rays at once (count <= 8; the rest of the packet is masked).
+  void intersect8(const gpu::Ray* rays, gpu::RayHit* hits, uint32_t count) const;
 
   // Many rays on `threads` threads (0: hardware concurrency); returns the wall time in ms.
   double intersect(std::span<const gpu::Ray> rays, std::span<gpu::RayHit> hits, uint32_t threads = 0) const;

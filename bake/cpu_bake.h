@@ -1,0 +1,34 @@
+#pragma once
+// The CPU bake of the per-vertex distance maps with Embree (issue 5, item 7): the check for the
+// compute bake and the benchmark's baseline. For every vertex, one ray per texel of its R x R
+// equal-area hemisphere map (shaders/shared/hemisphere.h), from the vertex moved off its surface
+// along the normal, in the vertex's own frame; each texel stores the encoded distance to the
+// nearest surface (0 for a miss).
+#include <cstdint>
+#include <span>
+
+#include "scene/embree_scene.h"
+#include "scene/scene.h"
+
+namespace sgb::bake {
+
+struct MapBakeSettings {
+  uint32_t resolution = 128;    // R: maps are R x R
+  float distance_scale = 0.0f;  // s of the encoding s / (s + d); 0: default_distance_scale(scene)
+  float normal_offset = 0.0f;   // ray origins move this far along the normal; 0: default_normal_offset(scene)
+  uint32_t threads = 0;         // 0: all cores
+  bool embree_packets = true;   // CPU bake: rtcIntersect8 on 8 neighbouring texels (else rtcIntersect1)
+};
+
+// A tenth of the scene's bounding-box diagonal: 0.5 of the encoded range at a tenth of the scene.
+float default_distance_scale(const Scene& scene);
+// 1e-5 of the diagonal: far below any feature, far above float rounding at the vertex.
+float default_normal_offset(const Scene& scene);
+
+// Maps of vertices [first, first + count) into `out` (count rows of R * R floats, row-major
+// texels: row j, column i at j * R + i). Throws sgb::Error for a range outside the scene or an
+// output of the wrong size. Returns the number of rays traced.
+uint64_t bake_maps_embree(const Scene& scene, const EmbreeScene& embree, const MapBakeSettings& settings,
+                          uint32_t first, uint32_t count, std::span<float> out);
+
+}  // namespace sgb::bake

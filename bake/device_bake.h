@@ -1,0 +1,46 @@
+#pragma once
+// The compute bake of the per-vertex distance maps (issue 5, item 1): the "bake-maps" pass
+// (shaders/bake_maps.comp) traces every texel of every vertex's hemisphere map through the device
+// BVH, in batches of vertices so that no buffer exceeds a byte budget (and none reaches
+// maxStorageBufferRange, 128 MiB on lavapipe). Same rays and encoding as the CPU bake
+// (bake/cpu_bake.h), which checks it.
+#include <memory>
+#include <span>
+
+#include "bake/cpu_bake.h"
+#include "frame/device_scene.h"
+#include "graph/graph_executor.h"
+#include "scene/bvh.h"
+#include "shared/bake_maps.h"
+
+namespace sgb::bake {
+
+// Pass "bake-maps": returns "distance-maps" (params.vertex_count rows of R * R floats).
+graph::BufferHandle add_bake_maps_pass(graph::Graph& graph, const passes::BvhBuffers& bvh,
+                                       graph::BufferHandle vertices, const gpu::BakeMapsParams& params);
+
+class DeviceMapBaker {
+ public:
+  DeviceMapBaker(vk::Context& context, const Scene& scene, const Bvh& bvh);
+  ~DeviceMapBaker();
+
+  struct Result {
+    double gpu_ms = 0.0;  // the bake-maps passes alone
+    uint64_t rays = 0;
+    uint32_t batches = 0;
+  };
+  // Maps of vertices [first, first + count) into `out`, as bake_maps_embree. `max_batch_bytes`
+  // bounds the device buffer of one batch.
+  Result bake(const MapBakeSettings& settings, uint32_t first, uint32_t count, std::span<float> out,
+              uint64_t max_batch_bytes = uint64_t(64) << 20);
+
+ private:
+  const Scene& scene_;
+  vk::Context& context_;
+  vk::Allocator allocator_;
+  vk::PipelineCache pipelines_;
+  graph::GraphExecutor executor_;
+  DeviceScene device_scene_;
+};
+
+}  // namespace sgb::bake

@@ -1,0 +1,30 @@
+#ifndef SGB_SHARED_BAKE_MAPS_H
+#define SGB_SHARED_BAKE_MAPS_H
+// Layout of the "bake-maps" kernel (shaders/bake_maps.comp): for each vertex of a batch, one ray
+// per texel of its R x R equal-area hemisphere map (shared/hemisphere.h), written as encoded
+// distances. A work group traces an 8 x 8 tile of one vertex's map: 64 rays from one point into
+// neighbouring directions, the most coherent rays a bake has.
+#include "shared/bvh.h"
+#include "shared/gbuffer.h"
+
+#define SGB_BAKE_MAPS_TILE 8
+#define SGB_BAKE_MAPS_GROUP 64
+#define SGB_BAKE_MAPS_BINDING_NODES 0      // uniform texel buffer (BVH nodes)
+#define SGB_BAKE_MAPS_BINDING_TRIANGLES 1  // uniform texel buffer (BVH triangles)
+#define SGB_BAKE_MAPS_BINDING_VERTICES 2   // storage buffer of SceneVertex, read
+#define SGB_BAKE_MAPS_BINDING_MAPS 3       // storage buffer of float, written: batch rows of R * R
+
+SGB_GPU_BEGIN
+struct BakeMapsParams {
+  uint first_vertex;    // scene vertex of row 0
+  uint vertex_count;    // rows in this dispatch
+  uint resolution;      // R
+  uint tiles_per_side;  // ceil(R / 8)
+  float distance_scale;
+  float normal_offset;
+  uint pad0, pad1;
+};
+SGB_GPU_END
+SGB_CHECK_SIZE(sgb::gpu::BakeMapsParams, 32)
+
+#endif

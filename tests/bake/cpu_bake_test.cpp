@@ -1,0 +1,107 @@
+// The CPU bake (bake/cpu_bake.h) against closed forms: a vertex at the centre of a closed box's
+// floor sees every wall at a distance known per direction; a vertex under an open sky sees nothing.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "bake/cpu_bake.h"
+#include "core/error.h"
+#include "shared/hemisphere.h"
+#include "support/test_helpers.h"
+
+using namespace sgb;
+
+namespace {
+
+// A box [-1,1] x [0,2] x [-1,1], faces pointing inwards, the floor a 2x2 grid so that vertex 4 is
+// its centre (0, 0, 0) with normal +Y.
+Scene closed_box() {
+  Scene s;
+  for (int z = -1; z <= 1; ++z)
+    for (int x = -1; x <= 1; ++x) {
+      s.positions.push_back(glm::vec3(float(x), 0.0f, float(z)));
+      s.normals.push_back(glm::vec3(0, 1, 0));
+    }
+  for (uint32_t z = 0; z < 2; ++z)
+    for (uint32_t x = 0; x < 2; ++x) {
+      const uint32_t a = z * 3 + x;
+      s.triangles.push_back({a, a + 3, a + 4});
+      s.triangles.push_back({a, a + 4, a + 1});
+    }
+  const auto quad = [&](glm::vec3 a, glm::vec3 b, glm::vec3 c, glm::vec3 d) {
+    const uint32_t k = uint32_t(s.positions.size());
+    const glm::vec3 n = glm::normalize(glm::cross(b - a, c - a));
+    for (const glm::vec3& p : {a, b, c, d}) {
+      s.positions.push_back(p);
+      s.normals.push_back(n);
+    }
+    s.triangles.push_back({k, k + 1, k + 2});
+    s.triangles.push_back({k, k + 2, k + 3});
+  };
+  quad({-1, 2, -1}, {1, 2, -1}, {1, 2, 1}, {-1, 2, 1});    // ceiling
+  quad({-1, 0, -1}, {-1, 2, -1}, {-1, 2, 1}, {-1, 0, 1});  // x = -1
+  quad({1, 0, -1}, {1, 0, 1}, {1, 2, 1}, {1, 2, -1});      // x = +1
+  quad({-1, 0, -1}, {1, 0, -1}, {1, 2, -1}, {-1, 2, -1});  // z = -1
+  quad({-1, 0, 1}, {-1, 2, 1}, {1, 2, 1}, {1, 0, 1});      // z = +1
+  Material m;
+  s.materials = {m};
+  s.triangle_materials.assign(s.triangles.size(), 0);
+  s.bounds_min = glm::vec3(-1, 0, -1);
+  s.bounds_max = glm::vec3(1, 2, 1);
+  return s;
+}
+
+}  // namespace
+
+TEST(CpuBake, BoxWallsAtTheirExactDistances) {
+  const Scene s = closed_box();
+  const EmbreeScene embree(s.positions, s.triangles);
+  bake::MapBakeSettings st;
+  st.resolution = 32;
+  st.distance_scale = 0.5f;
+  st.normal_offset = 1e-5f;
+  std::vector<float> map(32 * 32);
+  EXPECT_EQ(bake::bake_maps_embree(s, embree, st, 4, 1, map), 32u * 32u);
+  const glm::mat3 frame = gpu::sgb_vertex_frame(glm::vec3(0, 1, 0));
+  double worst = 0.0;
+  for (uint32_t j = 0; j < 32; ++j)
+    for (uint32_t i = 0; i < 32; ++i) {
+      const glm::vec3 d = frame * gpu::sgb_hemisphere_direction(glm::vec2((i + 0.5f) / 32, (j + 0.5f) / 32));
+      ASSERT_GT(d.y, 0.0f);
+      // From (0, offset, 0): the nearest of ceiling and walls.
+      double t = (2.0 - 1e-5) / d.y;
+      if (std::abs(d.x) > 0) t = std::min(t, 1.0 / std::abs(d.x));
+      if (std::abs(d.z) > 0) t = std::min(t, 1.0 / std::abs(d.z));
+      const float y = map[j * 32 + i];
+      ASSERT_GT(y, 0.0f) << "the box is closed: no texel may miss";
+      const double decoded = gpu::sgb_decode_distance(y, 0.5f, 0.0f);
+      worst = std::max(worst, std::abs(decoded - t) / t);
+    }
+  EXPECT_LT(worst, 1e-5) << "largest relative distance error";
+}
+
+TEST(CpuBake, OpenSkyMissesEverywhere) {
+  Scene s = closed_box();
+  s.triangles.resize(8);  // the floor only
+  s.triangle_materials.resize(8);
+  const EmbreeScene embree(s.positions, s.triangles);
+  bake::MapBakeSettings st;
+  st.resolution = 16;
+  std::vector<float> maps(9 * 16 * 16, -1.0f);
+  bake::bake_maps_embree(s, embree, st, 0, 9, maps);
+  for (float y : maps) ASSERT_EQ(y, 0.0f);
+}
+
+TEST(CpuBake, BadRangesAndSizesAreErrors) {
+  const Scene s = closed_box();
+  const EmbreeScene embree(s.positions, s.triangles);
+  bake::MapBakeSettings st;
+  st.resolution = 8;
+  std::vector<float> out(64);
+  EXPECT_NE(test::thrown_message<Error>([&] { bake::bake_maps_embree(s, embree, st, uint32_t(s.positions.size()), 1, out); })
+                .find("outside the scene"),
+            std::string::npos);
+  std::vector<float> small(10);
+  EXPECT_NE(test::thrown_message<Error>([&] { bake::bake_maps_embree(s, embree, st, 0, 1, small); }).find("expected 64"),
+            std::string::npos);
+}

@@ -1,0 +1,110 @@
+// bench_bake: the bake's stages on the device against the Embree CPU bake of the same maps, in the
+// same run (issue 5's benchmark). So far the distance-map stage: rays per second of the compute
+// bake ("bake-maps" on the device), of Embree with 8-ray packets and with single rays, their
+// agreement, and the time the whole scene would take at that rate.
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <thread>
+
+#include "bake/cpu_bake.h"
+#include "bake/device_bake.h"
+#include "core/error.h"
+#include "scene/bvh.h"
+#include "shared/hemisphere.h"
+#include "tool_common.h"
+
+using namespace sgb;
+
+int main(int argc, char** argv) {
+  CLI::App app{"sgbounce benchmark: the bake's compute stages against the Embree CPU bake", "bench_bake"};
+  std::string scene_path = SGB_DEFAULT_SCENE;
+  uint32_t resolution = 128, vertices = 1024, repeats = 3;
+  tools::DeviceFlags device;
+  app.add_option("--scene,-s", scene_path, "scene manifest")->capture_default_str();
+  app.add_option("--resolution,-r", resolution, "map resolution R (R x R texels)")->check(CLI::Range(1u, 1024u))->capture_default_str();
+  app.add_option("--vertices,-n", vertices, "vertices to bake, spread evenly over the scene (0: all)")->capture_default_str();
+  app.add_option("--repeats", repeats, "runs of each bake; the median is reported")->check(CLI::Range(1u, 100u))->capture_default_str();
+  tools::add_device_flags(app, device);
+  app.set_version_flag("--version", SGB_VERSION);
+  return tools::run(app, argc, argv, [&]() -> int {
+    tools::LoadedScene loaded = tools::load_scene_and_environment(scene_path, 0, 0);
+    if (!loaded.scene) throw InputError(fmt::format("{}: the manifest names no glTF scene; a bake needs geometry", scene_path));
+    const Scene& scene = *loaded.scene;
+    const uint32_t total = uint32_t(scene.positions.size());
+    const uint32_t count = vertices == 0 ? total : std::min(vertices, total);
+    // A contiguous range from the middle of the vertex list would be one mesh only; the bake
+    // works in contiguous ranges, so measure `count` vertices as evenly spaced ranges of 64.
+    const uint32_t chunk = std::min(64u, count);
+    const uint32_t chunks = (count + chunk - 1) / chunk;
+    std::vector<uint32_t> firsts;
+    for (uint32_t c = 0; c < chunks; ++c) firsts.push_back(uint32_t(uint64_t(c) * (total - chunk) / std::max(1u, chunks - 1)));
+    const size_t texels = size_t(resolution) * resolution;
+    const uint64_t rays = uint64_t(chunks) * chunk * texels;
+
+    vk::Context context(tools::context_options(device));
+    const Bvh bvh = build_bvh(scene.positions, scene.triangles);
+    const EmbreeScene embree(scene.positions, scene.triangles);
+    bake::DeviceMapBaker baker(context, scene, bvh);
+    bake::MapBakeSettings st;
+    st.resolution = resolution;
+    std::vector<float> gpu_maps(chunks * chunk * texels), cpu_maps(gpu_maps.size());
+
+    const auto median = [](std::vector<double> v) {
+      std::sort(v.begin(), v.end());
+      return v[v.size() / 2];
+    };
+    const auto wall = [](auto&& f) {
+      const auto t0 = std::chrono::steady_clock::now();
+      f();
+      return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    };
+    // Warm-up: lavapipe compiles the pipeline at its first dispatch.
+    baker.bake(st, firsts[0], chunk, std::span<float>(gpu_maps).subspan(0, chunk * texels));
+    std::vector<double> device_gpu, device_wall, packets, singles;
+    for (uint32_t rep = 0; rep < repeats; ++rep) {
+      double gpu_ms = 0.0;
+      device_wall.push_back(wall([&] {
+        for (uint32_t c = 0; c < chunks; ++c)
+          gpu_ms += baker.bake(st, firsts[c], chunk, std::span<float>(gpu_maps).subspan(c * chunk * texels, chunk * texels)).gpu_ms;
+      }));
+      device_gpu.push_back(gpu_ms);
+      for (bool p : {true, false}) {
+        st.embree_packets = p;
+        (p ? packets : singles).push_back(wall([&] {
+          for (uint32_t c = 0; c < chunks; ++c)
+            bake::bake_maps_embree(scene, embree, st, firsts[c], chunk,
+                                   std::span<float>(cpu_maps).subspan(c * chunk * texels, chunk * texels));
+        }));
+      }
+    }
+    uint32_t disagree = 0, within = 0, hits = 0;
+    const float scale = bake::default_distance_scale(scene);
+    for (size_t x = 0; x < gpu_maps.size(); ++x) {
+      if ((gpu_maps[x] == 0.0f) != (cpu_maps[x] == 0.0f)) ++disagree;
+      else if (cpu_maps[x] > 0.0f) {
+        ++hits;
+        const double a = gpu::sgb_decode_distance(gpu_maps[x], scale, 0.0f), b = gpu::sgb_decode_distance(cpu_maps[x], scale, 0.0f);
+        within += std::abs(a - b) <= 0.01 * b;
+      }
+    }
+    fmt::print("bench_bake: scene '{}', {} of {} vertices ({} ranges of {}), {}x{} maps, {} rays, {} on {}\n",
+               loaded.manifest.name, chunks * chunk, total, chunks, chunk, resolution, resolution, rays,
+               std::thread::hardware_concurrency() == 1 ? "1 thread" : fmt::format("{} threads", std::thread::hardware_concurrency()),
+               context.device_info().name);
+    const auto line = [&](const char* what, double ms) {
+      fmt::print("  {:<34} {:9.1f} ms  {:7.2f} Mrays/s   whole scene ~{:.0f} s\n", what, ms, double(rays) / (ms * 1e3),
+                 ms * 1e-3 * double(total) / double(chunks * chunk));
+    };
+    line("bake-maps (device, GPU time)", median(device_gpu));
+    line("bake-maps (device, wall)", median(device_wall));
+    line("Embree rtcIntersect8 (CPU)", median(packets));
+    line("Embree rtcIntersect1 (CPU)", median(singles));
+    fmt::print("  device / best Embree: {:.2f}x the time\n", median(device_wall) / std::min(median(packets), median(singles)));
+    fmt::print("  agreement: {} hit/miss disagreements, {:.4f}% of hits within 1%\n", disagree,
+               hits ? 100.0 * within / hits : 100.0);
+    return 0;
+  });
+}
