@@ -38,10 +38,22 @@ int main(int argc, char** argv) {
   std::string scene_path = SGB_DEFAULT_SCENE;
   std::string resolutions_text = "32,64", terms_text = "8,16,32,48,64";
   uint32_t stride = 1, oversampling = bake::PcaOptions{}.oversampling;
+  std::string encoding = "scaled-inverse";
+  std::string clusters = "none";
+  float scale_factor = 0.1f;
   app.add_option("--scene,-s", scene_path, "scene manifest")->capture_default_str();
   app.add_option("--resolutions", resolutions_text, "map resolutions R")->capture_default_str();
   app.add_option("--terms", terms_text, "N_D values")->capture_default_str();
   app.add_option("--stride", stride, "bake every n-th vertex (1: all)")->check(CLI::Range(1u, 1000u))->capture_default_str();
+  app.add_option("--encoding", encoding,
+                 "what PCA compresses: scaled-inverse (s / (s + d), miss 0: the bake's), linear (min(d, D) / D, "
+                 "miss 1) or inverse (s / d clamped to 1, miss 0); D is the scene's diagonal")
+      ->check(CLI::IsMember({"scaled-inverse", "linear", "inverse"}))
+      ->capture_default_str();
+  app.add_option("--clusters", clusters, "none (one PCA) or mesh (one PCA per glTF mesh primitive)")
+      ->check(CLI::IsMember({"none", "mesh"}))
+      ->capture_default_str();
+  app.add_option("--scale", scale_factor, "s as a fraction of the scene's diagonal")->capture_default_str();
   app.add_option("--oversampling", oversampling, "extra block vectors of the power iteration")->capture_default_str();
   app.set_version_flag("--version", SGB_VERSION);
   return tools::run(app, argc, argv, [&]() -> int {
@@ -53,10 +65,23 @@ int main(int argc, char** argv) {
     const Scene& scene = *loaded.scene;
     const EmbreeScene embree(scene.positions, scene.triangles);
     const uint32_t rows = uint32_t((scene.positions.size() + stride - 1) / stride);
-    const float scale = bake::default_distance_scale(scene);
-    const float miss_below = gpu::sgb_miss_threshold(scale, glm::length(scene.bounds_max - scene.bounds_min));
-    fmt::print("bench_pca: scene '{}', {} of {} vertices, distance scale {:.3f}, miss below {:.4f}\n",
-               loaded.manifest.name, rows, scene.positions.size(), scale, miss_below);
+    const float diagonal = glm::length(scene.bounds_max - scene.bounds_min);
+    const float scale = scale_factor * diagonal;
+    const float miss_below = gpu::sgb_miss_threshold(scale, diagonal);
+    // The alternative encodings, from and to a distance (negative: miss). Each has a value that
+    // means "beyond the scene": its miss class.
+    const auto encode = [&](double d) -> float {
+      if (encoding == "linear") return d < 0.0 ? 1.0f : float(std::min(d, double(diagonal)) / diagonal);
+      if (encoding == "inverse") return d < 0.0 ? 0.0f : float(std::min(1.0, scale / std::max(d, 1e-9)));
+      return d < 0.0 ? 0.0f : gpu::sgb_encode_distance(float(d), scale);
+    };
+    const auto decode = [&](float y) -> double {
+      if (encoding == "linear") return y >= 0.999f ? -1.0 : std::max(0.0f, y) * double(diagonal);
+      if (encoding == "inverse") return y <= scale / diagonal ? -1.0 : scale / std::min(y, 1.0f);
+      return gpu::sgb_decode_distance(y, scale, miss_below);
+    };
+    fmt::print("bench_pca: scene '{}', {} of {} vertices, encoding {}, distance scale {:.3f} ({} of the diagonal)\n",
+               loaded.manifest.name, rows, scene.positions.size(), encoding, scale, scale_factor);
     fmt::print("  {:>4} {:>4} {:>10} {:>10} {:>10} {:>10} {:>9} {:>11} {:>11}\n", "R", "N_D", "residual", "mean_rel",
                "p99_rel", "class_flip", "iters", "eigvec_MB", "coeff_MB");
     for (uint32_t r : resolutions) {
@@ -69,34 +94,69 @@ int main(int argc, char** argv) {
       for (uint32_t k = 0; k < rows; ++k)
         bake::bake_maps_embree(scene, embree, st, k * stride, 1, std::span<float>(maps).subspan(size_t(k) * texels, texels));
       const double bake_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      const bake::MatrixRowSource source(rows, uint32_t(texels), maps, "distance maps");
-      bake::PcaOptions options;
-      options.components = std::min<uint32_t>(terms.back(), uint32_t(texels));
-      options.oversampling = oversampling;
-      const bake::PcaResult pca = bake::pca_power_iteration(source, options);
-      fmt::print("  (R = {}: Embree bake {:.1f} s, PCA {:.1f} s, {} iterations, {})\n", r, bake_s, pca.total_ms * 1e-3,
-                 pca.iterations, pca.converged ? "converged" : "not converged");
-      const std::vector<double> coefficients = bake::project_rows(pca, source);
+      // The bake's values as distances (the truth), re-encoded for PCA.
+      std::vector<double> truth(maps.size());
+      for (size_t x = 0; x < maps.size(); ++x) {
+        truth[x] = maps[x] > 0.0f ? gpu::sgb_decode_distance(maps[x], scale, 0.0f) : -1.0;
+        maps[x] = encode(truth[x]);
+      }
+      // Clusters: contiguous row ranges (rows follow the vertex order, and meshes are vertex ranges).
+      std::vector<std::pair<uint32_t, uint32_t>> groups;
+      if (clusters == "mesh") {
+        for (const MeshRange& m : scene.meshes) {
+          const uint32_t b = (m.first_vertex + stride - 1) / stride;
+          const uint32_t e = std::min(rows, (m.first_vertex + m.vertex_count + stride - 1) / stride);
+          if (e > b) groups.push_back({b, e});
+        }
+      } else {
+        groups.push_back({0, rows});
+      }
+      std::vector<bake::PcaResult> pcas;
+      std::vector<std::vector<double>> coefficients;
+      double pca_ms = 0.0;
+      uint32_t iterations = 0;
+      bool converged = true;
+      for (const auto& [b, e] : groups) {
+        const bake::MatrixRowSource source(e - b, uint32_t(texels),
+                                           std::span<const float>(maps).subspan(size_t(b) * texels, size_t(e - b) * texels),
+                                           "distance maps");
+        bake::PcaOptions options;
+        options.components = std::min<uint32_t>(terms.back(), uint32_t(texels));
+        options.oversampling = oversampling;
+        pcas.push_back(bake::pca_power_iteration(source, options));
+        coefficients.push_back(bake::project_rows(pcas.back(), source));
+        pca_ms += pcas.back().total_ms;
+        iterations = std::max(iterations, pcas.back().iterations);
+        converged = converged && pcas.back().converged;
+      }
+      fmt::print("  (R = {}: Embree bake {:.1f} s, PCA {:.1f} s over {} cluster(s), at most {} iterations, {})\n", r,
+                 bake_s, pca_ms * 1e-3, groups.size(), iterations, converged ? "converged" : "not all converged");
       for (uint32_t nd : terms) {
-        if (nd > pca.components) continue;
+        if (nd > pcas[0].components) continue;
         std::vector<double> rel;
         uint64_t flips = 0, hits = 0;
+        double residual = 0.0, total = 0.0;
         std::vector<double> rec(texels);
-        for (uint32_t k = 0; k < rows; ++k) {
-          // Reconstruct with the first nd coefficients.
-          bake::reconstruct_row(pca, std::span<const double>(coefficients).subspan(size_t(k) * pca.components, nd), rec);
-          for (size_t x = 0; x < texels; ++x) {
-            const float truth = maps[size_t(k) * texels + x];
-            const float y = float(rec[x]);
-            const bool truth_hit = truth > 0.0f;
-            const bool rec_hit = y > miss_below;
-            if (truth_hit != rec_hit) ++flips;
-            if (!truth_hit) continue;
-            ++hits;
-            if (!rec_hit) continue;
-            const double d = gpu::sgb_decode_distance(truth, scale, 0.0f);
-            const double e = gpu::sgb_decode_distance(y, scale, miss_below);
-            rel.push_back(std::abs(e - d) / std::max(d, 0.01 * scale));
+        for (size_t g = 0; g < groups.size(); ++g) {
+          const bake::PcaResult& pca = pcas[g];
+          const double n = double(groups[g].second - groups[g].first);
+          residual += n * bake::residual_variance(pca, nd);
+          // The total variance about the global mean would be larger; per-cluster totals are what
+          // each cluster's PCA sees, and their sum bounds the residual ratio from above.
+          total += n * pca.total_variance;
+          for (uint32_t k = groups[g].first; k < groups[g].second; ++k) {
+            bake::reconstruct_row(
+                pca, std::span<const double>(coefficients[g]).subspan(size_t(k - groups[g].first) * pca.components, nd), rec);
+            for (size_t x = 0; x < texels; ++x) {
+              const double d = truth[size_t(k) * texels + x];
+              const double e = decode(float(rec[x]));
+              const bool truth_hit = d >= 0.0, rec_hit = e >= 0.0;
+              if (truth_hit != rec_hit) ++flips;
+              if (!truth_hit) continue;
+              ++hits;
+              if (!rec_hit) continue;
+              rel.push_back(std::abs(e - d) / std::max(d, 0.01 * scale));
+            }
           }
         }
         std::sort(rel.begin(), rel.end());
@@ -104,12 +164,12 @@ int main(int argc, char** argv) {
         for (double v : rel) mean += v;
         mean /= double(std::max<size_t>(rel.size(), 1));
         const double p99 = rel.empty() ? 0.0 : rel[size_t(0.99 * double(rel.size() - 1))];
-        // Storage at float32 for the whole scene (eigenvectors + mean, coefficients).
-        const double eig_mb = double(nd + 1) * texels * 4.0 / 1e6;
+        // Storage at float32 for the whole scene (eigenvectors + mean per cluster, coefficients).
+        const double eig_mb = double(groups.size()) * double(nd + 1) * texels * 4.0 / 1e6;
         const double coeff_mb = double(scene.positions.size()) * nd * 4.0 / 1e6;
         fmt::print("  {:>4} {:>4} {:>10.3e} {:>10.4f} {:>10.4f} {:>10.4f} {:>9} {:>11.2f} {:>11.2f}\n", r, nd,
-                   bake::residual_variance_ratio(pca, nd), mean, p99, double(flips) / double(size_t(rows) * texels),
-                   pca.iterations, eig_mb, coeff_mb);
+                   total > 0.0 ? residual / total : 0.0, mean, p99, double(flips) / double(size_t(rows) * texels),
+                   iterations, eig_mb, coeff_mb);
       }
     }
     return 0;
