@@ -38,3 +38,7 @@ set_target_properties(sgb_bench_bake PROPERTIES OUTPUT_NAME bench_bake)
 add_executable(sgb_bench_pca bench_pca.cpp)
 target_link_libraries(sgb_bench_pca PRIVATE sgb_tool_common sgb_bake)
 set_target_properties(sgb_bench_pca PROPERTIES OUTPUT_NAME bench_pca)
+
+add_executable(sgb_bench_cube bench_cube.cpp)
+target_link_libraries(sgb_bench_cube PRIVATE sgb_tool_common sgb_bake)
+set_target_properties(sgb_bench_cube PROPERTIES OUTPUT_NAME bench_cube)
