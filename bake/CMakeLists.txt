@@ -2,6 +2,7 @@
 # hemisphere extraction and PCA by power iteration, with a versioned bake file and cache.
 add_library(sgb_bake STATIC
   bake_file.cpp
+  bake_service.cpp
   cpu_bake.cpp
   device_bake.cpp
   pca.cpp)

@@ -42,3 +42,8 @@ set_target_properties(sgb_bench_pca PROPERTIES OUTPUT_NAME bench_pca)
 add_executable(sgb_bench_cube bench_cube.cpp)
 target_link_libraries(sgb_bench_cube PRIVATE sgb_tool_common sgb_bake)
 set_target_properties(sgb_bench_cube PROPERTIES OUTPUT_NAME bench_cube)
+
+# The bake service's executable (issue 5): bakes ahead of time into the cache that render reads.
+add_executable(sgb_bake_tool bake.cpp)
+target_link_libraries(sgb_bake_tool PRIVATE sgb_tool_common sgb_bake)
+set_target_properties(sgb_bake_tool PROPERTIES OUTPUT_NAME bake)

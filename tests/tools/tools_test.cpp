@@ -653,5 +653,78 @@ TEST(ReferenceTool, FullModeWithMaxDepthZeroIsRejected) {
   EXPECT_FALSE(fs::exists(out));
 }
 
+
+// bake: the Embree bake (no Vulkan) of the bunny at tiny settings, always into a test cache.
+const std::string kBake = SGB_BAKE_EXE;
+
+std::string bake_dir(const std::string& name) {
+  const fs::path d = fs::path(out_dir()) / "bake" / name;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d.string();
+}
+
+TEST(BakeTool, BakesPrintsTheSummaryAndAnswersTheRerunFromTheCache) {
+  const std::string dir = bake_dir("basic");
+  const std::string args = " --scene " + std::string(SGB_SCENES_DIR) + "/bunny.json --resolution 4 --terms 4 --device embree --cache " +
+                           dir + "/cache";
+  ToolRun r1 = run(kBake + args + " --out " + dir + "/copy.sgbbake");
+  ASSERT_EQ(r1.exit_code, 0) << r1.output;
+  for (const char* s : {"vertices 1839", "texels 16", "N_D 4", "explained variance", "residual ratio", "maps from the Embree CPU bake",
+                        "pca ", "coefficients ", "section eigenvectors", "section coefficients", "wrote "})
+    EXPECT_TRUE(contains(r1.output, s)) << s << "\n" << r1.output;
+  EXPECT_FALSE(contains(r1.output, "from the cache")) << r1.output;
+  EXPECT_TRUE(fs::exists(dir + "/copy.sgbbake"));
+  const std::vector<std::string> names = file_names(dir + "/cache");
+  ASSERT_EQ(names.size(), 1u) << "one bake, one entry, no temporary files";
+  EXPECT_EQ(fs::path(names[0]).extension(), ".sgbbake");
+
+  ToolRun r2 = run(kBake + args);
+  ASSERT_EQ(r2.exit_code, 0) << r2.output;
+  EXPECT_TRUE(contains(r2.output, "from the cache")) << r2.output;
+  EXPECT_TRUE(contains(r2.output, "N_D 4")) << r2.output;
+  EXPECT_EQ(file_names(dir + "/cache"), names);
+
+  ToolRun shard = run(kBake + args + " --vertices 10:50");
+  ASSERT_EQ(shard.exit_code, 0) << shard.output;
+  EXPECT_TRUE(contains(shard.output, "vertices 10:50 of 1839")) << shard.output;
+  EXPECT_FALSE(contains(shard.output, "from the cache")) << "a shard is its own entry\n" << shard.output;
+}
+
+TEST(BakeTool, MaxErrorChoosesTheTerms) {
+  const std::string dir = bake_dir("max_error");
+  ToolRun r = run(kBake + " --scene " + std::string(SGB_SCENES_DIR) + "/bunny.json --resolution 4 --max-error 0.5 --device embree --cache " +
+                  dir + "/cache");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(contains(r.output, "residual ratio 0.")) << r.output;
+}
+
+TEST(BakeTool, BadInputExitsWith2AndWritesNothing) {
+  const std::string dir = bake_dir("bad");
+  const std::string scene = " --scene " + std::string(SGB_SCENES_DIR) + "/bunny.json";
+  const std::string tail = " --device embree --cache " + dir + "/cache --out " + dir + "/never.sgbbake";
+  struct Case {
+    std::string args, expected;
+  };
+  const std::vector<Case> cases = {
+      {" --resolution 4" + tail, "--scene"},
+      {" --scene " + dir + "/no_such.json --resolution 4" + tail, dir + "/no_such.json"},
+      {scene + " --resolution 0" + tail, "--resolution"},
+      {scene + " --resolution 4 --terms 4 --max-error 0.1" + tail, "excludes"},
+      {scene + " --resolution 4 --terms 17" + tail, "terms 17"},
+      {scene + " --resolution 4 --vertices 5" + tail, "--vertices '5'"},
+      {scene + " --resolution 4 --vertices 10:5" + tail, "--vertices '10:5'"},
+      {scene + " --resolution 4 --vertices 0:99999" + tail, "99999"},
+      {scene + " --resolution 4 --no-such-flag" + tail, "--no-such-flag"},
+  };
+  for (const Case& c : cases) {
+    ToolRun r = run(kBake + c.args);
+    EXPECT_EQ(r.exit_code, 2) << c.args << "\n" << r.output;
+    EXPECT_TRUE(contains(r.output, c.expected)) << "expected \"" << c.expected << "\" for" << c.args << "\n" << r.output;
+  }
+  EXPECT_TRUE(file_names(dir + "/cache").empty()) << "nothing was baked, so nothing was cached";
+  EXPECT_TRUE(file_names(dir).empty() || file_names(dir) == std::vector<std::string>{"cache"});
+}
+
 }  // namespace
 }  // namespace sgb

@@ -1,0 +1,56 @@
+// The bake service with the compute bake (DeviceMapBaker on lavapipe or a GPU, validation on)
+// against the same service with the Embree bake: same rays, so the same PCA up to the maps'
+// tiny differences (tests/gpu/bake_maps_test.cpp bounds those), and a bake from either serves both
+// through the cache.
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+
+#include <fmt/format.h>
+
+#include "bake/bake_service.h"
+#include "gpu_test_support.h"
+
+using namespace sgb;
+namespace fs = std::filesystem;
+
+class BakeServiceGpuTest : public test::GpuTest {};
+
+TEST_F(BakeServiceGpuTest, DeviceBakeMatchesTheEmbreeBakeAndSharesTheCache) {
+  const Scene scene = load_gltf(test::scene_file("bunny_low.glb"));
+  bake::BakeSettings st;
+  st.maps.resolution = 8;
+  st.terms = 8;
+  st.batch_vertices = 512;
+  const bake::BakeOutputs device = bake::run_bake(scene, context.get(), st);
+  EXPECT_TRUE(device.device_bake);
+  st.use_device = false;
+  const bake::BakeOutputs cpu = bake::run_bake(scene, context.get(), st);
+  EXPECT_FALSE(cpu.device_bake);
+  ASSERT_EQ(device.terms, cpu.terms);
+  EXPECT_EQ(device.rays, cpu.rays);
+  EXPECT_NEAR(device.total_variance, cpu.total_variance, 1e-4 * cpu.total_variance);
+  for (uint32_t j = 0; j < device.terms; ++j)
+    EXPECT_NEAR(device.eigenvalues[j], cpu.eigenvalues[j], 1e-3 * cpu.eigenvalues[0]) << "eigenvalue " << j;
+  double worst_mean = 0.0;
+  for (uint32_t t = 0; t < device.texels; ++t) worst_mean = std::max(worst_mean, double(std::abs(device.mean[t] - cpu.mean[t])));
+  EXPECT_LT(worst_mean, 1e-4) << "largest difference of the mean maps";
+  EXPECT_EQ(std::memcmp(&device.parameters, &cpu.parameters, sizeof(device.parameters)), 0)
+      << "the same parameters: the bake's origin is not part of the key";
+
+  const fs::path dir = fs::temp_directory_path() / fmt::format("sgb-bake-service-gpu-test-{}", ::getpid());
+  fs::remove_all(dir);
+  const bake::BakeCache cache(dir.string());
+  bool hit = true;
+  st.use_device = true;
+  bake::load_or_bake(cache, scene, context.get(), st, {}, &hit);
+  EXPECT_FALSE(hit);
+  st.use_device = false;
+  bake::load_or_bake(cache, scene, nullptr, st, {}, &hit);
+  EXPECT_TRUE(hit) << "an Embree run is answered by the device bake's entry";
+  fs::remove_all(dir);
+}
