@@ -20,6 +20,8 @@
 #include "shared/hemisphere.h"
 #include "vk/context.h"
 
+#include <immintrin.h>
+
 namespace sgb::bake {
 
 namespace fs = std::filesystem;
@@ -149,6 +151,7 @@ uint64_t parameters_hash(const BakeSettings& st) {
                              st.pca_max_iterations,
                              st.pca_seed,
                              st.store_f16 ? 1u : 0u,
+                             st.maps_f16 ? 1u : 0u,
                              SGB_DISTANCE_ENCODING_SCALED_INVERSE,
                              SGB_HEMISPHERE_MAPPING_EQUAL_AREA};
   return hash_bytes(fields, sizeof(fields), 0x5041524Dull);
@@ -178,6 +181,36 @@ const char* to_string(BakeStage stage) {
   return "?";
 }
 
+namespace {
+
+// float <-> float16 for the host copy of the maps: F16C when the CPU has it (8 at a time), else
+// the bake file's portable conversions (same rounding: to nearest even).
+__attribute__((target("f16c,avx"))) void to_half_f16c(const float* in, uint16_t* out, size_t n) {
+  size_t i = 0;
+  for (; i + 8 <= n; i += 8)
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(out + i),
+                     _mm256_cvtps_ph(_mm256_loadu_ps(in + i), _MM_FROUND_TO_NEAREST_INT));
+  for (; i < n; ++i) out[i] = *float16_from_float(in[i]);
+}
+__attribute__((target("f16c,avx"))) void from_half_f16c(const uint16_t* in, float* out, size_t n) {
+  size_t i = 0;
+  for (; i + 8 <= n; i += 8)
+    _mm256_storeu_ps(out + i, _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(in + i))));
+  for (; i < n; ++i) out[i] = float_from_float16(in[i]);
+}
+const bool kHasF16c = __builtin_cpu_supports("f16c") && __builtin_cpu_supports("avx");
+
+void to_half(std::span<const float> in, uint16_t* out) {
+  if (kHasF16c) return to_half_f16c(in.data(), out, in.size());
+  for (size_t i = 0; i < in.size(); ++i) out[i] = *float16_from_float(in[i]);  // maps hold [0, 1]
+}
+void from_half(const uint16_t* in, std::span<float> out) {
+  if (kHasF16c) return from_half_f16c(in, out.data(), out.size());
+  for (size_t i = 0; i < out.size(); ++i) out[i] = float_from_float16(in[i]);
+}
+
+}  // namespace
+
 BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSettings& settings,
                      const BakeProgressFn& progress) {
   const BakeSettings st = resolve_settings(scene, settings);
@@ -191,8 +224,10 @@ BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSetting
 
   // 1. Maps of the whole range into host memory, batch by batch.
   auto t0 = std::chrono::steady_clock::now();
-  std::vector<float> maps(size_t(vertices) * texels);
-  out.maps_peak_bytes = uint64_t(maps.size()) * sizeof(float);
+  // float32, or float16 with a float32 staging buffer of one batch.
+  std::vector<float> maps(st.maps_f16 ? size_t(std::min(st.batch_vertices, vertices)) * texels : size_t(vertices) * texels);
+  std::vector<uint16_t> maps16(st.maps_f16 ? size_t(vertices) * texels : 0);
+  out.maps_peak_bytes = uint64_t(maps.size()) * sizeof(float) + uint64_t(maps16.size()) * sizeof(uint16_t);
   {
     std::unique_ptr<DeviceMapBaker> device;
     std::unique_ptr<Bvh> bvh;
@@ -207,9 +242,11 @@ BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSetting
     if (progress) progress({BakeStage::Maps, 0, vertices, ms_since(t0)});
     for (uint32_t done = 0; done < vertices;) {
       const uint32_t count = std::min(st.batch_vertices, vertices - done);
-      const std::span<float> dst = std::span<float>(maps).subspan(size_t(done) * texels, size_t(count) * texels);
+      const std::span<float> dst =
+          std::span<float>(maps).subspan(st.maps_f16 ? 0 : size_t(done) * texels, size_t(count) * texels);
       if (device) out.rays += device->bake(st.maps, st.vertex_begin + done, count, dst, st.max_device_batch_bytes).rays;
       else out.rays += bake_maps_embree(scene, *embree, st.maps, st.vertex_begin + done, count, dst);
+      if (st.maps_f16) to_half(dst, maps16.data() + size_t(done) * texels);
       done += count;
       if (progress) progress({BakeStage::Maps, done, vertices, ms_since(t0)});
     }
@@ -218,7 +255,17 @@ BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSetting
 
   // 2. PCA of the maps.
   t0 = std::chrono::steady_clock::now();
-  const MatrixRowSource matrix(vertices, texels, maps, "distance maps");
+  std::unique_ptr<RowSource> matrix_source;
+  if (st.maps_f16) {
+    maps = {};  // the staging buffer is not needed any more
+    matrix_source = std::make_unique<GeneratedRowSource>(
+        vertices, texels,
+        [&](uint64_t row, std::span<float> values) { from_half(maps16.data() + row * texels, values); }, 256,
+        "distance maps (float16)");
+  } else {
+    matrix_source = std::make_unique<MatrixRowSource>(vertices, texels, maps, "distance maps");
+  }
+  const RowSource& matrix = *matrix_source;
   PcaOptions opts;
   opts.components = st.terms;
   opts.oversampling = st.pca_oversampling;

@@ -66,6 +66,10 @@ struct BakeSettings {
   uint32_t batch_vertices = 512;     // vertices per map batch (the progress granularity)
   uint64_t max_device_batch_bytes = uint64_t(64) << 20;  // device buffer of one bake-maps dispatch batch
   bool store_f16 = false;            // mean, eigenvectors and coefficients as float16 in the file
+  bool maps_f16 = true;              // hold the raw maps as float16 on the host while the PCA runs: half
+                                     // the peak memory (1.2 GiB instead of 2.4 at paper size); the values
+                                     // are in [0, 1], so the rounding (<= 2^-11 relative) is far below
+                                     // the PCA's own error
 };
 
 // The settings with every default resolved against the scene (distance scale, normal offset,

@@ -34,6 +34,9 @@ class DeviceMapBaker {
   Result bake(const MapBakeSettings& settings, uint32_t first, uint32_t count, std::span<float> out,
               uint64_t max_batch_bytes = uint64_t(64) << 20);
 
+  // Device memory this baker's allocator has held at most (BVH, vertices, batch buffers).
+  vk::MemoryStats memory() const { return allocator_.stats(); }
+
  private:
   const Scene& scene_;
   vk::Context& context_;

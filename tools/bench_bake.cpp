@@ -3,6 +3,7 @@
 // bake ("bake-maps" on the device), of Embree with 8-ray packets and with single rays, their
 // agreement, and the time the whole scene would take at that rate.
 #include <fmt/format.h>
+#include <sys/resource.h>
 
 #include <algorithm>
 #include <chrono>
@@ -105,6 +106,12 @@ int main(int argc, char** argv) {
     fmt::print("  device / best Embree: {:.2f}x the time\n", median(device_wall) / std::min(median(packets), median(singles)));
     fmt::print("  agreement: {} hit/miss disagreements, {:.4f}% of hits within 1%\n", disagree,
                hits ? 100.0 * within / hits : 100.0);
+    rusage usage{};
+    getrusage(RUSAGE_SELF, &usage);
+    const vk::MemoryStats mem = baker.memory();
+    fmt::print("  peak memory: host {:.1f} MiB (resident, the whole process), device {:.1f} MiB used, {:.1f} MiB reserved\n",
+               double(usage.ru_maxrss) / 1024.0, double(mem.peak_used_bytes) / (1 << 20),
+               double(mem.peak_reserved_bytes) / (1 << 20));
     return 0;
   });
 }

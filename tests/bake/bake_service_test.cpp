@@ -104,7 +104,9 @@ TEST_F(BakeServiceTest, EndToEndFileReadsBackAndReconstructsWithThePredictedResi
   EXPECT_EQ(out.terms, 8u);
   EXPECT_FALSE(out.device_bake);
   EXPECT_EQ(out.rays, uint64_t(V) * T);
-  EXPECT_EQ(out.maps_peak_bytes, uint64_t(V) * T * 4);
+  // float16 maps on the host, plus one float32 batch for staging.
+  ASSERT_TRUE(st.maps_f16);
+  EXPECT_EQ(out.maps_peak_bytes, uint64_t(V) * T * 2 + uint64_t(std::min(st.batch_vertices, V)) * T * 4);
   EXPECT_TRUE(out.pca_converged);
   EXPECT_GT(out.explained_variance, 0.5);
   EXPECT_NEAR(out.explained_variance + out.residual_ratio, 1.0, 1e-12);
