@@ -1,4 +1,4 @@
-// bake: the precompute of a scene (issue 5) ahead of time, into the bake cache that render reads.
+// bake: the precompute of a scene (issue 5) ahead of time, into the bake cache (the renderer reads it from issue 6 on).
 //
 //   bake --scene <manifest.json> [--resolution R] [--terms N_D | --max-error E] [--cache DIR]
 //        [--vertices A:B] [--device auto|gpu|cpu|embree|<name>] [--out FILE] [--f16]
