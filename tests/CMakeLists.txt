@@ -96,3 +96,5 @@ target_compile_definitions(tools_test PRIVATE SGB_BAKE_EXE="$<TARGET_FILE:sgb_ba
 add_dependencies(tools_test sgb_bake_tool)
 sgb_add_test(gpu_bake_service_test gpu gpu/bake_service_gpu_test.cpp)
 target_link_libraries(gpu_bake_service_test PRIVATE sgb_bake)
+sgb_add_test(visibility_test unit bake/visibility_test.cpp)
+target_link_libraries(visibility_test PRIVATE sgb_bake)
