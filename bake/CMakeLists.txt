@@ -6,6 +6,7 @@ add_library(sgb_bake STATIC
   bake_service.cpp
   cpu_bake.cpp
   device_bake.cpp
+  device_pca.cpp
   pca.cpp
   visibility.cpp)
 target_include_directories(sgb_bake PUBLIC ${PROJECT_SOURCE_DIR})

@@ -7,5 +7,7 @@ sgb_add_shader_library(sgb_shaders
     ray_cast.comp
     gbuffer.comp
     tonemap_preview.comp
-    bake_maps.comp)
+    bake_maps.comp
+    pca_project.comp
+    pca_accumulate.comp)
 target_link_libraries(sgb_shaders PUBLIC glm::glm)

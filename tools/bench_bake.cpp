@@ -12,6 +12,8 @@
 
 #include "bake/cpu_bake.h"
 #include "bake/device_bake.h"
+#include "bake/device_pca.h"
+#include "bake/pca.h"
 #include "core/error.h"
 #include "scene/bvh.h"
 #include "shared/hemisphere.h"
@@ -22,12 +24,14 @@ using namespace sgb;
 int main(int argc, char** argv) {
   CLI::App app{"sgbounce benchmark: the bake's compute stages against the Embree CPU bake", "bench_bake"};
   std::string scene_path = SGB_DEFAULT_SCENE;
-  uint32_t resolution = 128, vertices = 1024, repeats = 3;
+  uint32_t resolution = 128, vertices = 1024, repeats = 3, pca_rows = 1024, pca_block = 64;
   tools::DeviceFlags device;
   app.add_option("--scene,-s", scene_path, "scene manifest")->capture_default_str();
   app.add_option("--resolution,-r", resolution, "map resolution R (R x R texels)")->check(CLI::Range(1u, 1024u))->capture_default_str();
   app.add_option("--vertices,-n", vertices, "vertices to bake, spread evenly over the scene (0: all)")->capture_default_str();
   app.add_option("--repeats", repeats, "runs of each bake; the median is reported")->check(CLI::Range(1u, 100u))->capture_default_str();
+  app.add_option("--pca-rows", pca_rows, "rows of the PCA data-pass batch (0: skip that part)")->capture_default_str();
+  app.add_option("--pca-block", pca_block, "block vectors of the PCA data pass (N_D + oversampling)")->capture_default_str();
   tools::add_device_flags(app, device);
   app.set_version_flag("--version", SGB_VERSION);
   return tools::run(app, argc, argv, [&]() -> int {
@@ -112,6 +116,35 @@ int main(int argc, char** argv) {
     fmt::print("  peak memory: host {:.1f} MiB (resident, the whole process), device {:.1f} MiB used, {:.1f} MiB reserved\n",
                double(usage.ru_maxrss) / 1024.0, double(mem.peak_used_bytes) / (1 << 20),
                double(mem.peak_reserved_bytes) / (1 << 20));
+    if (pca_rows > 0) {
+      // The PCA's data pass (pca.h step 3a) for one batch of rows of the maps' size: on the device
+      // (pca-project + pca-accumulate) against the host PCA's first iteration over the same rows.
+      const uint32_t cols = uint32_t(texels);
+      std::vector<float> x(size_t(pca_rows) * cols), mean(cols, 0.0f), q(size_t(pca_block) * cols);
+      for (size_t i = 0; i < x.size(); ++i) x[i] = gpu_maps[i % gpu_maps.size()];
+      for (size_t i = 0; i < x.size(); ++i) mean[i % cols] += x[i] / float(pca_rows);
+      for (size_t i = 0; i < q.size(); ++i) q[i] = float(bake::pca_start_value(1, 0, uint32_t(i / cols), uint32_t(i % cols)));
+      bake::DevicePcaProduct product(context);
+      product.run(x, mean, q, pca_rows, cols, pca_block);  // warm-up (pipeline compiles)
+      std::vector<double> project, accumulate;
+      for (uint32_t rep = 0; rep < repeats; ++rep) {
+        const auto r = product.run(x, mean, q, pca_rows, cols, pca_block);
+        project.push_back(r.project_ms);
+        accumulate.push_back(r.accumulate_ms);
+      }
+      const bake::MatrixRowSource source(pca_rows, cols, x);
+      bake::PcaOptions options;
+      options.components = std::min(pca_block, cols) > 8 ? std::min(pca_block, cols) - 8 : 1;
+      options.oversampling = std::min(pca_block, cols) - options.components;
+      options.max_iterations = 1;
+      const bake::PcaResult host = bake::pca_power_iteration(source, options);
+      const double flops = 4.0 * pca_rows * double(cols) * pca_block;
+      const double device_ms = median(project) + median(accumulate);
+      fmt::print("  PCA data pass, {} rows x {} columns, block {}: device {:.1f} ms (project {:.1f} + accumulate {:.1f}, "
+                 "{:.1f} GFLOP/s), host {:.1f} ms ({:.1f} GFLOP/s)\n",
+                 pca_rows, cols, pca_block, device_ms, median(project), median(accumulate), flops / (device_ms * 1e6),
+                 host.history[0].pass_ms, flops / (host.history[0].pass_ms * 1e6));
+    }
     return 0;
   });
 }
