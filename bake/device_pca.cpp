@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cstring>
 #include <memory>
 
@@ -70,6 +71,19 @@ DevicePcaProduct::Result DevicePcaProduct::run(std::span<const float> x, std::sp
   if (x.size_bytes() > range)
     throw Error(fmt::format("device PCA: the batch is {} bytes, over maxStorageBufferRange ({}); use fewer rows",
                             x.size_bytes(), range));
+  // Padded with zeros to the shaders' multiples (shared/pca.h): columns to 4, the block to the chunk.
+  const uint32_t pc = (columns + 3u) / 4u * 4u;
+  const uint32_t pb = (block + SGB_PCA_CHUNK - 1u) / SGB_PCA_CHUNK * SGB_PCA_CHUNK;
+  std::vector<float> xp, mp, qp;
+  if (pc != columns || pb != block) {
+    xp.assign(uint64_t(rows) * pc, 0.0f);
+    mp.assign(pc, 0.0f);
+    qp.assign(uint64_t(pb) * pc, 0.0f);
+    for (uint32_t r = 0; r < rows; ++r) std::copy_n(x.data() + uint64_t(r) * columns, columns, xp.data() + uint64_t(r) * pc);
+    std::copy(mean.begin(), mean.end(), mp.begin());
+    for (uint32_t v = 0; v < block; ++v) std::copy_n(q.data() + uint64_t(v) * columns, columns, qp.data() + uint64_t(v) * pc);
+    x = xp, mean = mp, q = qp;
+  }
   std::vector<std::unique_ptr<vk::Buffer>> staging;
   std::vector<std::unique_ptr<ImportedPhysical>> physical;
   Graph g;
@@ -83,7 +97,7 @@ DevicePcaProduct::Result DevicePcaProduct::run(std::span<const float> x, std::sp
     return passes::add_upload_pass(g, std::string("upload-") + name, src, name);
   };
   const BufferHandle xb = upload("pca-x", x), mb = upload("pca-mean", mean), qb = upload("pca-q", q);
-  const gpu::PcaParams params{rows, columns, block, 0};
+  const gpu::PcaParams params{rows, pc, pb, 0};
   const BufferHandle z = add_pca_project_pass(g, xb, mb, qb, params);
   const BufferHandle y = add_pca_accumulate_pass(g, xb, mb, z, params);
   const BufferHandle z_back = passes::add_buffer_readback_pass(g, "readback-z", z);
@@ -96,8 +110,10 @@ DevicePcaProduct::Result DevicePcaProduct::run(std::span<const float> x, std::sp
   }
   r.z.resize(uint64_t(rows) * block);
   r.y.resize(uint64_t(block) * columns);
-  std::memcpy(r.z.data(), executor_.mapped(g, z_back), r.z.size() * sizeof(float));
-  std::memcpy(r.y.data(), executor_.mapped(g, y_back), r.y.size() * sizeof(float));
+  const float* zd = static_cast<const float*>(executor_.mapped(g, z_back));
+  const float* yd = static_cast<const float*>(executor_.mapped(g, y_back));
+  for (uint32_t row = 0; row < rows; ++row) std::copy_n(zd + uint64_t(row) * pb, block, r.z.data() + uint64_t(row) * block);
+  for (uint32_t v = 0; v < block; ++v) std::copy_n(yd + uint64_t(v) * pc, columns, r.y.data() + uint64_t(v) * columns);
   return r;
 }
 

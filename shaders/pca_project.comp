@@ -7,9 +7,9 @@
 #include "shared/pca.h"
 
 layout(local_size_x = SGB_PCA_GROUP) in;
-layout(std430, binding = SGB_PCA_BINDING_X) readonly buffer X { float x[]; };
-layout(std430, binding = SGB_PCA_BINDING_MEAN) readonly buffer Mean { float mean[]; };
-layout(std430, binding = SGB_PCA_BINDING_Q) readonly buffer Q { float q[]; };
+layout(std430, binding = SGB_PCA_BINDING_X) readonly buffer X { vec4 x[]; };
+layout(std430, binding = SGB_PCA_BINDING_MEAN) readonly buffer Mean { vec4 mean[]; };
+layout(std430, binding = SGB_PCA_BINDING_Q) readonly buffer Q { vec4 q[]; };
 layout(std430, binding = SGB_PCA_BINDING_OUT) writeonly buffer Z { float z[]; };
 layout(push_constant, std430) uniform Params { PcaParams params; };
 
@@ -18,15 +18,14 @@ shared float partial[SGB_PCA_CHUNK * SGB_PCA_GROUP];
 void main() {
   uint row = gl_WorkGroupID.x;
   uint lid = gl_LocalInvocationIndex;
-  uint n = params.columns;
+  uint n = params.columns / 4u;
   for (uint v0 = 0u; v0 < params.block; v0 += SGB_PCA_CHUNK) {
     float acc[SGB_PCA_CHUNK];
     for (uint c = 0u; c < SGB_PCA_CHUNK; ++c) acc[c] = 0.0;
     if (row < params.rows) {
       for (uint t = lid; t < n; t += SGB_PCA_GROUP) {
-        float v = x[row * n + t] - mean[t];
-        for (uint c = 0u; c < SGB_PCA_CHUNK; ++c)
-          if (v0 + c < params.block) acc[c] += v * q[(v0 + c) * n + t];
+        vec4 v = x[row * n + t] - mean[t];
+        for (uint c = 0u; c < SGB_PCA_CHUNK; ++c) acc[c] += dot(v, q[(v0 + c) * n + t]);
       }
     }
     for (uint c = 0u; c < SGB_PCA_CHUNK; ++c) partial[c * SGB_PCA_GROUP + lid] = acc[c];
@@ -36,7 +35,7 @@ void main() {
         for (uint c = 0u; c < SGB_PCA_CHUNK; ++c) partial[c * SGB_PCA_GROUP + lid] += partial[c * SGB_PCA_GROUP + lid + s];
       barrier();
     }
-    if (row < params.rows && lid < SGB_PCA_CHUNK && v0 + lid < params.block)
+    if (row < params.rows && lid < SGB_PCA_CHUNK)
       z[row * params.block + v0 + lid] = partial[lid * SGB_PCA_GROUP];
     barrier();
   }

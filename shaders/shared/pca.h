@@ -3,8 +3,10 @@
 // Layout of the PCA data pass on the device (bake/pca.h step 3a, for one batch of rows):
 //   pca_project.comp:    Z = (X - mean) Q^T          (rows x block), one work group per row;
 //   pca_accumulate.comp: Y = Z^T (X - mean)          (block x columns), one invocation per column.
-// X is row-major rows x columns, Q and Y block x columns, Z rows x block, all float. Both kernels
-// sweep the block SGB_PCA_CHUNK vectors at a time so that the accumulators stay in registers.
+// X is row-major rows x columns, Q and Y block x columns, Z rows x block, all float. columns must
+// be a multiple of 4 (rows are read as vec4: lavapipe does loads one by one, so a vec4 is 4x
+// fewer) and block a multiple of SGB_PCA_CHUNK: the host pads with zeros, which change no sum.
+// Both kernels sweep the block SGB_PCA_CHUNK vectors at a time, accumulators in registers.
 #include "shared/common.h"
 
 #define SGB_PCA_GROUP 64
