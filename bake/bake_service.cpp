@@ -14,6 +14,7 @@
 #include "bake/device_bake.h"
 #include "bake/pca.h"
 #include "core/error.h"
+#include "core/hash.h"
 #include "core/log.h"
 #include "scene/bvh.h"
 #include "scene/embree_scene.h"
@@ -27,27 +28,6 @@ namespace sgb::bake {
 namespace fs = std::filesystem;
 
 namespace {
-
-uint64_t mix64(uint64_t z) {  // SplitMix64's finaliser
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
-
-// 8 bytes at a time through the finaliser: a cache key, not a cryptographic hash.
-uint64_t hash_bytes(const void* data, size_t size, uint64_t seed) {
-  const auto* bytes = static_cast<const unsigned char*>(data);
-  uint64_t h = mix64(seed ^ (uint64_t(size) * 0x9E3779B97F4A7C15ull));
-  size_t i = 0;
-  for (; i + 8 <= size; i += 8) {
-    uint64_t v;
-    std::memcpy(&v, bytes + i, 8);
-    h = mix64(h ^ v);
-  }
-  uint64_t tail = 0;
-  if (size > i) std::memcpy(&tail, bytes + i, size - i);
-  return mix64(h ^ tail ^ (uint64_t(size - i) << 56));
-}
 
 uint64_t float_bits(float v) {
   uint32_t b;

@@ -63,6 +63,7 @@ set(SGB_REFERENCE_HASHED
   ${CMAKE_CURRENT_SOURCE_DIR}/reference/environment_light.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/reference/path_tracer.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/reference/rng.h
+  ${CMAKE_CURRENT_SOURCE_DIR}/core/hash.h
   ${CMAKE_CURRENT_SOURCE_DIR}/scene/embree_scene.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/scene/ray_sets.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/image/environment_map.cpp)

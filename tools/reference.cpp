@@ -90,8 +90,9 @@ int main(int argc, char** argv) {
     if (!no_cache) cache.emplace(cache_dir.empty() ? reference::default_cache_dir() : cache_dir);
     st.on_progress = tools::terminal_progress("reference");
     bool hit = false;
-    const std::string key = reference::cache_key(inputs, st);
-    reference::ReferenceImage image = reference::render_cached(*tracer, inputs, st, cache ? &*cache : nullptr, m.name, &hit);
+    std::string key;
+    reference::ReferenceImage image =
+        reference::render_cached(*tracer, inputs, st, cache ? &*cache : nullptr, m.name, &hit, &key);
 
     nlohmann::json settings = {{"scene", m.source}, {"environment", m.environment_path}, {"gltf", m.gltf_path},
                                {"width", st.width}, {"height", st.height}, {"env_rotation_deg", m.env_rotation_deg},

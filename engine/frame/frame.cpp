@@ -1,12 +1,14 @@
 #include "frame/frame.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <algorithm>
 #include <bit>
 #include <cstring>
 
 #include "passes/copy_passes.h"
+#include "core/error.h"
 #include "core/log.h"
 #include "passes/env_background_pass.h"
 #include "passes/gbuffer_pass.h"
@@ -42,6 +44,13 @@ const std::vector<std::string>& aov_channel_names() {
                                                  "albedo.R", "albedo.G", "albedo.B", "triangle_id", "material_id",
                                                  "bary.U",   "bary.V"};
   return names;
+}
+
+uint32_t aov_channel(std::string_view name) {
+  const auto& names = aov_channel_names();
+  const auto it = std::find(names.begin(), names.end(), name);
+  if (it == names.end()) throw Error(fmt::format("'{}' is not an AOV channel; expected one of {}", name, fmt::join(names, ", ")));
+  return uint32_t(it - names.begin());
 }
 
 void FrameRenderer::set_scene(const Scene& scene, const BvhBuildOptions& bvh_options) {

@@ -8,6 +8,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "frame/device_scene.h"
@@ -48,6 +49,8 @@ struct FrameResult {
 // triangle_id and material_id (-1 where nothing was hit; exact below 2^24), barycentrics bary.UV.
 // Misses are 0 except the ids.
 const std::vector<std::string>& aov_channel_names();
+// The index of an AOV channel by name; throws sgb::Error for a name that is not one.
+uint32_t aov_channel(std::string_view name);
 
 class FrameRenderer {
  public:

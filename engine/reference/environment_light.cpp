@@ -182,7 +182,6 @@ EnvironmentLight::Sample EnvironmentLight::sample(double u1, double u2, double u
 }
 
 double EnvironmentLight::pdf(const glm::dvec3& world_dir) const {
-  if (!has_energy()) return 0.0;
   const glm::dvec3 d = to_map(world_dir);
   const EquirectUV uv = direction_to_equirect(d.x, d.y, d.z);
   return pdf_uv(uv.u, uv.v);

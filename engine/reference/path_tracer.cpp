@@ -168,7 +168,7 @@ ReferenceTracer::ReferenceTracer(const Scene* scene, const ImageF& environment, 
 
   Emitters& e = m.emitters;
   e.pdf_area.assign(m.triangles.size(), 0.0);
-  std::vector<double> weights;
+  std::vector<double> weights, areas;
   for (uint32_t i = 0; i < m.triangles.size(); ++i) {
     const double power = luminance(m.emission[m.triangle_materials[i]]);
     if (!(power > 0.0)) continue;
@@ -177,6 +177,7 @@ ReferenceTracer::ReferenceTracer(const Scene* scene, const ImageF& environment, 
                                                      glm::dvec3(m.positions[t.z]) - glm::dvec3(m.positions[t.x])));
     if (!(area > 0.0)) continue;
     e.triangles.push_back(i);
+    areas.push_back(area);
     weights.push_back(area * power);
   }
   double total = 0.0;
@@ -184,10 +185,7 @@ ReferenceTracer::ReferenceTracer(const Scene* scene, const ImageF& environment, 
   e.cdf.assign(weights.size() + 1, 0.0);
   for (size_t i = 0; i < weights.size(); ++i) {
     e.cdf[i + 1] = e.cdf[i] + weights[i] / total;
-    const glm::uvec3 t = m.triangles[e.triangles[i]];
-    const double area = 0.5 * glm::length(glm::cross(glm::dvec3(m.positions[t.y]) - glm::dvec3(m.positions[t.x]),
-                                                     glm::dvec3(m.positions[t.z]) - glm::dvec3(m.positions[t.x])));
-    e.pdf_area[e.triangles[i]] = (weights[i] / total) / area;
+    e.pdf_area[e.triangles[i]] = (weights[i] / total) / areas[i];
   }
   if (!e.cdf.empty()) e.cdf.back() = 1.0;
 }
@@ -455,9 +453,11 @@ ReferenceImage ReferenceTracer::render(const ReferenceSettings& st) const {
       ThreadStats& ts = stats[t];
       for_tile_pixels(tile, [&](uint32_t x, uint32_t y) {
         const size_t p = size_t(y) * w + x;
+        // Without jitter every sample starts with the pixel-centre ray and its cached hit.
+        const gpu::Ray centre_ray = st.jitter ? gpu::Ray{} : pixel_ray(x, y, 0.5, 0.5);
         for (uint32_t s = s0; s < s1; ++s) {
           Rng rng(st.seed, p, s);
-          gpu::Ray ray;
+          gpu::Ray ray = centre_ray;
           gpu::RayHit hit;
           if (st.jitter) {
             const double jx = rng.next(), jy = rng.next();
@@ -466,7 +466,6 @@ ReferenceImage ReferenceTracer::render(const ReferenceSettings& st) const {
             ++ts.rays;
             if (hit.triangle != SGB_BVH_INVALID) ++covered[p];
           } else {
-            ray = pixel_ray(x, y, 0.5, 0.5);
             hit = primary_hits[p];
           }
           glm::dvec3 l = m.sample_path(st, ray, hit, rng, ts);

@@ -43,7 +43,6 @@ struct LoadedReference {
 // Throws sgb::InputError for a file that is not a reference EXR (missing channels or attributes).
 LoadedReference read_reference_exr(const std::string& path);
 
-uint64_t hash_bytes(const void* data, size_t size, uint64_t seed = 0);
 uint64_t hash_scene(const Scene& scene);
 uint64_t hash_image(const ImageF& image);
 
@@ -77,9 +76,10 @@ class ReferenceCache {
 };
 
 // Loads the reference from `cache` when it holds it, else renders and stores it. `label` names
-// the file (e.g. the scene's name); `hit` says which happened.
+// the file (e.g. the scene's name); `hit` says which happened; `key_out` receives cache_key()
+// (computed once, with or without a cache: hashing the scene and environment is not free).
 ReferenceImage render_cached(const ReferenceTracer& tracer, const CacheInputs& inputs,
                              const ReferenceSettings& settings, const ReferenceCache* cache,
-                             const std::string& label, bool* hit = nullptr);
+                             const std::string& label, bool* hit = nullptr, std::string* key_out = nullptr);
 
 }  // namespace sgb::reference

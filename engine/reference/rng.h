@@ -5,15 +5,9 @@
 // to a render of N samples.
 #include <cstdint>
 
-namespace sgb::reference {
+#include "core/hash.h"
 
-// SplitMix64 finalizer (Steele, Lea and Flood 2014): a bijective 64-bit mix.
-constexpr uint64_t mix64(uint64_t z) {
-  z += 0x9E3779B97F4A7C15ull;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
+namespace sgb::reference {
 
 // PCG32 (O'Neill 2014, XSH-RR output): 64-bit LCG state, 32-bit outputs.
 class Rng {

@@ -81,8 +81,7 @@ GBufferImages render_gbuffer(vk::Context& context, const std::string& manifest_n
   }
   s.read_aovs = true;
   const FrameResult r = renderer.render(s);
-  const auto& names = aov_channel_names();
-  auto ch = [&](const char* n) { return uint32_t(std::find(names.begin(), names.end(), n) - names.begin()); };
+  const auto ch = aov_channel;
   GBufferImages out{ImageF(96, 96, 4), ImageF(96, 96, 4)};
   const uint32_t nd[4] = {ch("N.X"), ch("N.Y"), ch("N.Z"), ch("Z")};
   const uint32_t ac[3] = {ch("albedo.R"), ch("albedo.G"), ch("albedo.B")};

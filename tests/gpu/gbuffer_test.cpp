@@ -45,11 +45,6 @@ class GBufferTest : public GpuTest {
 Scene* GBufferTest::scene_ = nullptr;
 EnvironmentMap* GBufferTest::map_ = nullptr;
 
-uint32_t channel(const std::string& name) {
-  const auto& names = aov_channel_names();
-  return uint32_t(std::find(names.begin(), names.end(), name) - names.begin());
-}
-
 // The shader's ray for pixel (x, y).
 gpu::Ray camera_ray(const Camera& camera, uint32_t x, uint32_t y) {
   const glm::vec3 d = camera_direction(camera_ray_basis(camera, kWidth, kHeight), x, y, kWidth, kHeight);
@@ -73,30 +68,30 @@ TEST_F(GBufferTest, PaperSceneMatchesEmbreePixelByPixel) {
     for (uint32_t x = 0; x < kWidth; ++x) {
       const gpu::Ray ray = camera_ray(s.camera, x, y);
       const gpu::RayHit e = embree.intersect(ray);
-      const float id = aov.at(x, y, channel("triangle_id"));
+      const float id = aov.at(x, y, aov_channel("triangle_id"));
       const uint32_t gpu_triangle = id < 0.0f ? SGB_BVH_INVALID : uint32_t(id);
       if (e.triangle != SGB_BVH_INVALID) ++hits;
       if (gpu_triangle == e.triangle) {
         ++same;
         if (e.triangle == SGB_BVH_INVALID) continue;
         const glm::vec3 p_embree = glm::vec3(ray.origin_tmin) + e.t * glm::vec3(ray.direction_tmax);
-        const glm::vec3 p(aov.at(x, y, channel("P.X")), aov.at(x, y, channel("P.Y")), aov.at(x, y, channel("P.Z")));
+        const glm::vec3 p(aov.at(x, y, aov_channel("P.X")), aov.at(x, y, aov_channel("P.Y")), aov.at(x, y, aov_channel("P.Z")));
         max_position_error = std::max(max_position_error, double(glm::length(p - p_embree)));
-        max_depth_error = std::max(max_depth_error, double(std::fabs(aov.at(x, y, channel("Z")) -
+        max_depth_error = std::max(max_depth_error, double(std::fabs(aov.at(x, y, aov_channel("Z")) -
                                                                      glm::dot(p_embree - s.camera.eye, cf.forward))));
         // The geometric normal is the triangle's, facing the camera.
         const glm::uvec3 t = scene_->triangles[e.triangle];
         glm::vec3 ng = glm::normalize(glm::cross(scene_->positions[t.y] - scene_->positions[t.x],
                                                  scene_->positions[t.z] - scene_->positions[t.x]));
         if (glm::dot(ng, glm::vec3(ray.direction_tmax)) > 0.0f) ng = -ng;
-        const glm::vec3 g(aov.at(x, y, channel("Ng.X")), aov.at(x, y, channel("Ng.Y")), aov.at(x, y, channel("Ng.Z")));
+        const glm::vec3 g(aov.at(x, y, aov_channel("Ng.X")), aov.at(x, y, aov_channel("Ng.Y")), aov.at(x, y, aov_channel("Ng.Z")));
         max_normal_error = std::max(max_normal_error, double(glm::length(g - ng)));
-        EXPECT_EQ(uint32_t(aov.at(x, y, channel("material_id"))), scene_->triangle_materials[e.triangle]);
+        EXPECT_EQ(uint32_t(aov.at(x, y, aov_channel("material_id"))), scene_->triangle_materials[e.triangle]);
       } else {
         // Rays through a shared edge may pick either triangle (or, through a silhouette edge, miss).
         const float edge = std::min({e.u, e.v, 1.0f - e.u - e.v});
-        const float gpu_edge = std::min({aov.at(x, y, channel("bary.U")), aov.at(x, y, channel("bary.V")),
-                                         1.0f - aov.at(x, y, channel("bary.U")) - aov.at(x, y, channel("bary.V"))});
+        const float gpu_edge = std::min({aov.at(x, y, aov_channel("bary.U")), aov.at(x, y, aov_channel("bary.V")),
+                                         1.0f - aov.at(x, y, aov_channel("bary.U")) - aov.at(x, y, aov_channel("bary.V"))});
         const bool at_edge = (e.triangle == SGB_BVH_INVALID || edge < 1e-3f) && (gpu_triangle == SGB_BVH_INVALID || gpu_edge < 1e-3f);
         (at_edge ? differ_at_edge : differ_inside)++;
       }
@@ -126,7 +121,7 @@ TEST_F(GBufferTest, MissesShowExactlyTheEnvironmentBackground) {
   uint32_t misses = 0;
   for (uint32_t y = 0; y < kHeight; ++y)
     for (uint32_t x = 0; x < kWidth; ++x) {
-      const bool hit = a.aovs->at(x, y, channel("triangle_id")) >= 0.0f;
+      const bool hit = a.aovs->at(x, y, aov_channel("triangle_id")) >= 0.0f;
       for (uint32_t c = 0; c < 4; ++c) {
         if (hit) {
           EXPECT_EQ(a.radiance->at(x, y, c), c == 3 ? 1.0f : 0.0f) << x << "," << y;

@@ -29,11 +29,6 @@ double sensitivity(const reference::EnvironmentLight& env, const glm::dvec3& d, 
   return most;
 }
 
-uint32_t channel(const std::string& name) {
-  const auto& names = aov_channel_names();
-  return uint32_t(std::find(names.begin(), names.end(), name) - names.begin());
-}
-
 class ReferenceAgreementTest : public GpuTest {};
 
 TEST_F(ReferenceAgreementTest, CoverageAndBackgroundMatchTheRenderer) {
@@ -70,7 +65,7 @@ TEST_F(ReferenceAgreementTest, CoverageAndBackgroundMatchTheRenderer) {
     double max_rel = 0.0;
     for (uint32_t y = 0; y < h; ++y)
       for (uint32_t x = 0; x < w; ++x) {
-        const bool gpu_hit = frame.aovs->at(x, y, channel("triangle_id")) >= 0.0f;
+        const bool gpu_hit = frame.aovs->at(x, y, aov_channel("triangle_id")) >= 0.0f;
         const bool ref_hit = ref.coverage.at(x, y, 0) > 0.5f;
         if (gpu_hit != ref_hit) {
           ++coverage_differs;

@@ -248,7 +248,9 @@ TEST(Mis, WeightsOfTheTracersOwnPdfsSumToOne) {
     }
     const double pl = env.pdf(wi), pb = brdf_pdf(m, n, wo, wi);
     if (pl > 0.0 && pb > 0.0) ++both;
-    if (pl > 0.0 || pb > 0.0) ASSERT_NEAR(power_heuristic(pl, pb) + power_heuristic(pb, pl), 1.0, 1e-14);
+    if (pl > 0.0 || pb > 0.0) {
+      ASSERT_NEAR(power_heuristic(pl, pb) + power_heuristic(pb, pl), 1.0, 1e-14);
+    }
   }
   EXPECT_GT(both, 5000);
 }

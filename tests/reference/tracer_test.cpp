@@ -352,7 +352,9 @@ TEST(Convergence, ErrorFallsAsOneOverSqrtSpp) {
     predicted /= double(img.radiance.texels.size());
     // The written variance predicts the error against the truth (the truth's own noise added);
     // at 4 samples the variance estimate itself is too noisy to hold to this.
-    if (spp >= 16) EXPECT_NEAR(mse / (predicted + truth_var), 1.0, 0.25) << spp << " spp";
+    if (spp >= 16) {
+      EXPECT_NEAR(mse / (predicted + truth_var), 1.0, 0.25) << spp << " spp";
+    }
     log_n.push_back(std::log(double(spp)));
     log_mse.push_back(std::log(mse - truth_var));
   }
