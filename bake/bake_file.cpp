@@ -205,8 +205,10 @@ std::vector<ParameterField> parameter_fields(const BakeParameters& p) {
       {"cube_face_resolution", p.cube_face_resolution, std::to_string(p.cube_face_resolution)},
       {"padding0", p.padding0, std::to_string(p.padding0)},
       {"parameters_hash", p.parameters_hash, fmt::format("0x{:016x}", p.parameters_hash)},
+      {"visibility_resolution", p.visibility_resolution, std::to_string(p.visibility_resolution)},
+      {"visibility_terms", p.visibility_terms, std::to_string(p.visibility_terms)},
   };
-  static const char* const kReservedNames[] = {"reserved[0]", "reserved[1]", "reserved[2]", "reserved[3]"};
+  static const char* const kReservedNames[] = {"reserved[0]", "reserved[1]", "reserved[2]"};
   static_assert(std::size(kReservedNames) == std::size(BakeParameters{}.reserved));
   for (size_t i = 0; i < std::size(p.reserved); ++i)
     f.push_back({kReservedNames[i], p.reserved[i], fmt::format("0x{:x}", p.reserved[i])});

@@ -1,13 +1,13 @@
 #pragma once
 // The bake file: one shard of the per-vertex distance-map bake (METHOD.md sections 1 and 3) on disk.
 //
-// FORMAT, version 1 (kBakeFormatVersion). All integers little-endian, floats IEEE-754 binary32.
+// FORMAT, version 2 (kBakeFormatVersion; version 1 had no visibility fields). All integers little-endian, floats IEEE-754 binary32.
 //
 //   offset  size  field
 //   ------  ----  -----------------------------------------------------------------------------
 //        0     8  magic "SGBBAKE\0"
-//        8     4  u32 format version (1). A reader refuses any other version: re-bake.
-//       12     4  u32 header size in bytes (120 in version 1): where the section table starts
+//        8     4  u32 format version (2). A reader refuses any other version: re-bake.
+//       12     4  u32 header size in bytes (120 in versions 1 and 2): where the section table starts
 //       16     8  u64 file size in bytes: exactly the size on disk (a short file is truncated)
 //       24     8  u64 geometry hash: the scene's geometry as the caller hashes it; stored, compared
 //       32    80  BakeParameters (below): the settings the bake was made with
@@ -56,7 +56,7 @@
 
 namespace sgb::bake {
 
-inline constexpr uint32_t kBakeFormatVersion = 1;
+inline constexpr uint32_t kBakeFormatVersion = 2;
 inline constexpr std::array<char, 8> kBakeMagic = {'S', 'G', 'B', 'B', 'A', 'K', 'E', '\0'};
 inline constexpr uint32_t kBakeHeaderBytes = 120;
 inline constexpr uint32_t kBakeSectionEntryBytes = 72;
@@ -78,12 +78,15 @@ struct BakeParameters {
   uint32_t cube_face_resolution = 0;  // texels per side of a cube-map face rendered per vertex
   uint32_t padding0 = 0;              // zero; aligns the u64 fields
   uint64_t parameters_hash = 0;       // the caller's hash of every other setting that changes the result
-  uint64_t reserved[4] = {};          // zero; room for fields of later versions
+  uint32_t visibility_resolution = 0; // the visibility (SSDF) maps are visibility_resolution^2 texels; 0: none
+  uint32_t visibility_terms = 0;      // the visibility PCA's eigenvectors kept
+  uint64_t reserved[3] = {};          // zero; room for fields of later versions
 };
 static_assert(sizeof(BakeParameters) == 80);
 static_assert(offsetof(BakeParameters, distance_scale) == 28);
 static_assert(offsetof(BakeParameters, parameters_hash) == 40);
-static_assert(offsetof(BakeParameters, reserved) == 48);
+static_assert(offsetof(BakeParameters, visibility_resolution) == 48);
+static_assert(offsetof(BakeParameters, reserved) == 56);
 
 // The parameters as a readable list "map_resolution=128, pca_terms=48, ..." (for messages and logs).
 std::string to_string(const BakeParameters& parameters);

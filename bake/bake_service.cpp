@@ -3,6 +3,8 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <charconv>
+#include <tuple>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -13,6 +15,7 @@
 
 #include "bake/device_bake.h"
 #include "bake/pca.h"
+#include "bake/visibility.h"
 #include "core/error.h"
 #include "core/hash.h"
 #include "core/log.h"
@@ -74,6 +77,15 @@ const char* const kSectionEigenvectors = "eigenvectors";
 const char* const kSectionEigenvalues = "eigenvalues";
 const char* const kSectionCoefficients = "coefficients";
 const char* const kSectionTotalVariance = "total-variance";
+const char* const kSectionVisibilityMean = "vis-mean";
+const char* const kSectionVisibilityEigenvectors = "vis-eigenvectors";
+const char* const kSectionVisibilityEigenvalues = "vis-eigenvalues";
+const char* const kSectionVisibilityCoefficients = "vis-coefficients";
+const char* const kSectionVisibilityTotalVariance = "vis-total-variance";
+const char* const kSectionStatistics = "statistics";
+const char* const kSectionShardMaps = "maps";
+const char* const kSectionShardVisibility = "visibility";
+constexpr uint32_t kStatisticsFields = 5;
 
 }  // namespace
 
@@ -105,6 +117,21 @@ BakeSettings resolve_settings(const Scene& scene, const BakeSettings& in) {
     problems.push_back(fmt::format("distance_scale {} is not a finite value >= 0", st.maps.distance_scale));
   if (!(st.maps.normal_offset >= 0.0f && std::isfinite(st.maps.normal_offset)))
     problems.push_back(fmt::format("normal_offset {} is not a finite value >= 0", st.maps.normal_offset));
+  if (st.maps.resolution > 0 && st.maps.resolution <= 1024) {
+    const uint32_t r = st.maps.resolution;
+    if (st.visibility_resolution == 0) st.visibility_resolution = std::min(32u, r);
+    const uint32_t rv = st.visibility_resolution;
+    if (rv > r || r % rv != 0)
+      problems.push_back(fmt::format("visibility resolution {} does not divide the map resolution {} (use a divisor: "
+                                     "a visibility texel is a block of map texels)", rv, r));
+    else {
+      const uint32_t tv = rv * rv;
+      if (st.visibility_terms == 0) st.visibility_terms = std::min(32u, tv);
+      if (st.visibility_terms > tv)
+        problems.push_back(fmt::format("visibility terms {} is outside [1, {}] (the texels of a {}x{} visibility map)",
+                                       st.visibility_terms, tv, rv, rv));
+    }
+  }
   if (!problems.empty()) {
     std::string msg = fmt::format("bake settings for {}:", scene.source.empty() ? "the scene" : scene.source);
     for (const std::string& p : problems) msg += "\n  " + p;
@@ -115,25 +142,31 @@ BakeSettings resolve_settings(const Scene& scene, const BakeSettings& in) {
   return st;
 }
 
-uint64_t parameters_hash(const BakeSettings& st) {
-  // Every setting that changes the bytes of the result, and the service's version. The PCA
-  // tolerances are PcaOptions' defaults (not settable here), so the version covers them.
+uint64_t maps_hash(const BakeSettings& st) {
   const uint64_t fields[] = {kBakeServiceVersion,
                              kBakeFormatVersion,
                              st.maps.resolution,
                              float_bits(st.maps.distance_scale),
                              float_bits(st.maps.normal_offset),
+                             st.visibility_resolution,
+                             SGB_DISTANCE_ENCODING_SCALED_INVERSE,
+                             SGB_HEMISPHERE_MAPPING_EQUAL_AREA};
+  return hash_bytes(fields, sizeof(fields), 0x4D415053ull);
+}
+
+uint64_t parameters_hash(const BakeSettings& st) {
+  // Every setting that changes the bytes of the result, and the service's version. The PCA
+  // tolerances are PcaOptions' defaults (not settable here), so the version covers them.
+  const uint64_t fields[] = {maps_hash(st),
                              st.terms,
                              double_bits(st.max_residual),
                              st.vertex_begin,
                              st.vertex_end,
+                             st.visibility_terms,
                              st.pca_oversampling,
                              st.pca_max_iterations,
                              st.pca_seed,
-                             st.store_f16 ? 1u : 0u,
-                             st.maps_f16 ? 1u : 0u,
-                             SGB_DISTANCE_ENCODING_SCALED_INVERSE,
-                             SGB_HEMISPHERE_MAPPING_EQUAL_AREA};
+                             st.store_f16 ? 1u : 0u};
   return hash_bytes(fields, sizeof(fields), 0x5041524Dull);
 }
 
@@ -149,6 +182,8 @@ BakeParameters bake_parameters(const Scene& scene, const BakeSettings& st, uint3
   p.distance_scale = st.maps.distance_scale;
   p.cube_face_resolution = 0;  // maps are traced in the hemisphere's directions, no cube (NOTES.md)
   p.parameters_hash = parameters_hash(st);
+  p.visibility_resolution = st.visibility_resolution;
+  p.visibility_terms = st.visibility_terms;
   return p;
 }
 
@@ -157,6 +192,7 @@ const char* to_string(BakeStage stage) {
     case BakeStage::Maps: return "maps";
     case BakeStage::Pca: return "pca";
     case BakeStage::Coefficients: return "coefficients";
+    case BakeStage::Visibility: return "visibility";
   }
   return "?";
 }
@@ -191,73 +227,320 @@ void from_half(const uint16_t* in, std::span<float> out) {
 
 }  // namespace
 
-BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSettings& settings,
-                     const BakeProgressFn& progress) {
-  const BakeSettings st = resolve_settings(scene, settings);
-  const auto t_start = std::chrono::steady_clock::now();
-  const uint32_t vertices = st.vertex_end - st.vertex_begin;
+namespace {
+
+// Lazily builds what tracing needs (the device baker or the Embree scene) once per bake.
+class MapTracer {
+ public:
+  MapTracer(const Scene& scene, vk::Context* context, const BakeSettings& st)
+      : scene_(scene), context_(context), st_(st), device_(context != nullptr && st.use_device) {}
+  bool device() const { return device_; }
+  // Maps of vertices [first, first + count) into out (count x T floats); returns the rays traced.
+  uint64_t trace(uint32_t first, uint32_t count, std::span<float> out) {
+    if (device_) {
+      if (!baker_) {
+        bvh_ = std::make_unique<Bvh>(build_bvh(scene_.positions, scene_.triangles));
+        baker_ = std::make_unique<DeviceMapBaker>(*context_, scene_, *bvh_);
+      }
+      return baker_->bake(st_.maps, first, count, out, st_.max_device_batch_bytes).rays;
+    }
+    if (!embree_) embree_ = std::make_unique<EmbreeScene>(scene_.positions, scene_.triangles);
+    return bake_maps_embree(scene_, *embree_, st_.maps, first, count, out);
+  }
+
+ private:
+  const Scene& scene_;
+  vk::Context* context_;
+  const BakeSettings& st_;
+  bool device_;
+  std::unique_ptr<Bvh> bvh_;
+  std::unique_ptr<DeviceMapBaker> baker_;
+  std::unique_ptr<EmbreeScene> embree_;
+};
+
+// TEMPORARY: brute force on the majority mask, until the fast SSDF lands.
+std::vector<float> ssdf_at_resolution(std::span<const float> map, uint32_t r, uint32_t rv) {
+  const uint32_t f = r / rv;
+  std::vector<float> mask(size_t(rv) * rv);
+  for (uint32_t j = 0; j < rv; ++j)
+    for (uint32_t i = 0; i < rv; ++i) {
+      uint32_t visible = 0;
+      for (uint32_t y = 0; y < f; ++y)
+        for (uint32_t x = 0; x < f; ++x) visible += map[size_t(j * f + y) * r + i * f + x] == 0.0f;
+      mask[size_t(j) * rv + i] = 2 * visible >= f * f ? 0.0f : 1.0f;
+    }
+  return ssdf_from_map(mask, rv);
+}
+
+// The SSDF of `count` maps (R x R each) at R_v x R_v.
+void visibility_of_batch(std::span<const float> maps, uint32_t count, uint32_t r, uint32_t rv, std::span<float> out) {
+  const size_t texels = size_t(r) * r, vtexels = size_t(rv) * rv;
+  for (uint32_t v = 0; v < count; ++v) {
+    const std::vector<float> ssdf = ssdf_at_resolution(maps.subspan(v * texels, texels), r, rv);
+    std::copy(ssdf.begin(), ssdf.end(), out.begin() + v * vtexels);
+  }
+}
+
+// Traces vertices [first, first + count) of the scene in batches into rows [row, row + count) of
+// maps16 and ssdf; `on_batch(done)` after each batch.
+struct TraceTotals {
+  uint64_t rays = 0;
+  double ssdf_ms = 0.0;
+};
+TraceTotals trace_rows(MapTracer& tracer, const BakeSettings& st, uint32_t first, uint32_t count, uint16_t* maps16,
+                       float* ssdf, std::vector<float>& staging, const std::function<void(uint32_t)>& on_batch) {
   const uint32_t texels = st.maps.resolution * st.maps.resolution;
+  const uint32_t vtexels = st.visibility_resolution * st.visibility_resolution;
+  TraceTotals totals;
+  for (uint32_t done = 0; done < count;) {
+    const uint32_t n = std::min(st.batch_vertices, count - done);
+    const std::span<float> dst = std::span<float>(staging).subspan(0, size_t(n) * texels);
+    totals.rays += tracer.trace(first + done, n, dst);
+    const auto t0 = std::chrono::steady_clock::now();
+    visibility_of_batch(dst, n, st.maps.resolution, st.visibility_resolution,
+                        std::span<float>(ssdf + size_t(done) * vtexels, size_t(n) * vtexels));
+    totals.ssdf_ms += ms_since(t0);
+    to_half(dst, maps16 + size_t(done) * texels);
+    done += n;
+    if (on_batch) on_batch(n);
+  }
+  return totals;
+}
+
+BakeSettings with_range(BakeSettings st, uint32_t begin, uint32_t end) {
+  st.vertex_begin = begin;
+  st.vertex_end = end;
+  return st;
+}
+
+PcaOptions pca_options(const BakeSettings& st, uint32_t components) {
+  PcaOptions opts;
+  opts.components = components;
+  opts.oversampling = st.pca_oversampling;
+  opts.max_iterations = st.pca_max_iterations;
+  opts.seed = st.pca_seed;
+  opts.threads = st.maps.threads;
+  return opts;
+}
+
+// Step 6: reconstruction error on evenly spaced vertices.
+BakeStatistics measure_statistics(const Scene& scene, const BakeSettings& st, const BakeOutputs& o,
+                                  const std::vector<uint16_t>& maps16, const std::vector<float>& ssdf) {
+  BakeStatistics stats;
+  const uint32_t V = o.vertices, T = o.texels, nd = o.terms;
+  const uint32_t n = std::min(V, kStatisticsVertices);
+  stats.sampled_vertices = n;
+  const float scale = st.maps.distance_scale;
+  const float miss_below = gpu::sgb_miss_threshold(scale, glm::length(scene.bounds_max - scene.bounds_min));
+  std::vector<double> rel;
+  uint64_t flips = 0, vis_flips = 0;
+  std::vector<float> truth(T);
+  const VisibilityBake& vis = o.visibility;
+  for (uint32_t i = 0; i < n; ++i) {
+    const uint32_t v = uint32_t(uint64_t(i) * V / n);
+    from_half(maps16.data() + size_t(v) * T, truth);
+    for (uint32_t t = 0; t < T; ++t) {
+      float y = o.mean[t];
+      for (uint32_t j = 0; j < nd; ++j) y += o.coefficients[size_t(v) * nd + j] * o.eigenvectors[size_t(j) * T + t];
+      const float d = truth[t] > 0.0f ? gpu::sgb_decode_distance(truth[t], scale, 0.0f) : -1.0f;
+      const float e = gpu::sgb_decode_distance(y, scale, miss_below);
+      if ((d >= 0.0f) != (e >= 0.0f)) ++flips;
+      if (d >= 0.0f && e >= 0.0f) rel.push_back(std::abs(double(e) - d) / std::max(double(d), 0.01 * scale));
+    }
+    for (uint32_t t = 0; t < vis.texels; ++t) {
+      float a = vis.mean[t];
+      for (uint32_t j = 0; j < vis.terms; ++j)
+        a += vis.coefficients[size_t(v) * vis.terms + j] * vis.eigenvectors[size_t(j) * vis.texels + t];
+      const bool visible = !std::signbit(ssdf[size_t(v) * vis.texels + t]);
+      if (visible != (a > 0.0f)) ++vis_flips;
+    }
+  }
+  if (!rel.empty()) {
+    double sum = 0.0;
+    for (double x : rel) sum += x;
+    stats.mean_relative_error = sum / double(rel.size());
+    const size_t k = size_t(0.99 * double(rel.size() - 1));
+    std::nth_element(rel.begin(), rel.begin() + k, rel.end());
+    stats.p99_relative_error = rel[k];
+  }
+  stats.class_flips = n ? double(flips) / (double(n) * T) : 0.0;
+  stats.visibility_sign_flips = n && vis.texels ? double(vis_flips) / (double(n) * vis.texels) : 0.0;
+  return stats;
+}
+
+}  // namespace
+
+MapShard run_shard(const Scene& scene, vk::Context* context, const BakeSettings& settings,
+                   const BakeProgressFn& progress) {
+  const BakeSettings st = resolve_settings(scene, settings);
+  const auto t0 = std::chrono::steady_clock::now();
+  const uint32_t count = st.vertex_end - st.vertex_begin;
+  MapShard shard;
+  shard.geometry_hash = geometry_hash(scene);
+  shard.parameters = bake_parameters(scene, st, 0);
+  shard.parameters.parameters_hash = maps_hash(st);
+  shard.parameters.visibility_terms = 0;
+  shard.texels = st.maps.resolution * st.maps.resolution;
+  shard.visibility_texels = st.visibility_resolution * st.visibility_resolution;
+  shard.maps.resize(size_t(count) * shard.texels);
+  shard.visibility.resize(size_t(count) * shard.visibility_texels);
+  MapTracer tracer(scene, context, st);
+  shard.device_bake = tracer.device();
+  std::vector<float> staging(size_t(std::min(st.batch_vertices, count)) * shard.texels);
+  uint32_t done = 0;
+  if (progress) progress({BakeStage::Maps, 0, count, 0.0});
+  const TraceTotals totals =
+      trace_rows(tracer, st, st.vertex_begin, count, shard.maps.data(), shard.visibility.data(), staging, [&](uint32_t n) {
+        done += n;
+        if (progress) progress({BakeStage::Maps, done, count, ms_since(t0)});
+      });
+  shard.rays = totals.rays;
+  shard.ssdf_ms = totals.ssdf_ms;
+  shard.maps_ms = ms_since(t0);
+  return shard;
+}
+
+void write_shard(const std::string& path, const MapShard& shard) {
+  BakeFileHeader header;
+  header.geometry_hash = shard.geometry_hash;
+  header.parameters = shard.parameters;
+  BakeSection maps{kSectionShardMaps, ElementType::F16, shard.vertex_count(), shard.texels, {}};
+  maps.bytes.resize(shard.maps.size() * sizeof(uint16_t));
+  std::memcpy(maps.bytes.data(), shard.maps.data(), maps.bytes.size());  // little-endian hosts only (x86-64)
+  write_bake_file(path, header,
+                  {std::move(maps), make_float_section(kSectionShardVisibility, ElementType::F32, shard.visibility,
+                                                       shard.vertex_count(), shard.visibility_texels)});
+}
+
+MapShard read_shard(const std::string& path, const Scene& scene, const BakeSettings& settings) {
+  const BakeSettings st = resolve_settings(scene, settings);
+  const uint32_t count = st.vertex_end - st.vertex_begin;
+  MapShard shard;
+  shard.texels = st.maps.resolution * st.maps.resolution;
+  shard.visibility_texels = st.visibility_resolution * st.visibility_resolution;
+  BakeParameters expected = bake_parameters(scene, st, 0);
+  expected.parameters_hash = maps_hash(st);
+  expected.visibility_terms = 0;
+  BakeExpectation ex;
+  ex.geometry_hash = geometry_hash(scene);
+  ex.parameters = expected;
+  ex.sections = {{kSectionShardMaps, ElementType::F16, count, shard.texels, false},
+                 {kSectionShardVisibility, ElementType::F32, count, shard.visibility_texels, false}};
+  BakeFile file = read_bake_file(path, ex);
+  shard.geometry_hash = file.header.geometry_hash;
+  shard.parameters = file.header.parameters;
+  const BakeSection& maps = file.section(kSectionShardMaps);
+  shard.maps.resize(maps.bytes.size() / sizeof(uint16_t));
+  std::memcpy(shard.maps.data(), maps.bytes.data(), maps.bytes.size());
+  shard.visibility = section_floats(file.section(kSectionShardVisibility));
+  return shard;
+}
+
+BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSettings& settings,
+                     const BakeProgressFn& progress, const BakeCache* shards) {
+  const BakeSettings st = resolve_settings(scene, settings);
+  const uint32_t vertices = uint32_t(scene.positions.size());
+  if (st.vertex_begin != 0 || st.vertex_end != vertices)
+    throw InputError(fmt::format("bake: the vertex range [{}, {}) is part of the scene's {} vertices; a partial range "
+                                 "is a shard (run_shard, `bake --vertices`), and the PCA needs every vertex",
+                                 st.vertex_begin, st.vertex_end, vertices));
+  const auto t_start = std::chrono::steady_clock::now();
+  const uint32_t texels = st.maps.resolution * st.maps.resolution;
+  const uint32_t vtexels = st.visibility_resolution * st.visibility_resolution;
   BakeOutputs out;
   out.geometry_hash = geometry_hash(scene);
   out.vertices = vertices;
   out.texels = texels;
 
-  // 1. Maps of the whole range into host memory, batch by batch.
+  // 1. Maps and visibility of every vertex into host memory: from shards where the cache has
+  // them, traced batch by batch elsewhere.
   auto t0 = std::chrono::steady_clock::now();
-  // float32, or float16 with a float32 staging buffer of one batch.
-  std::vector<float> maps(st.maps_f16 ? size_t(std::min(st.batch_vertices, vertices)) * texels : size_t(vertices) * texels);
-  std::vector<uint16_t> maps16(st.maps_f16 ? size_t(vertices) * texels : 0);
-  out.maps_peak_bytes = uint64_t(maps.size()) * sizeof(float) + uint64_t(maps16.size()) * sizeof(uint16_t);
+  std::vector<uint16_t> maps16(size_t(vertices) * texels);
+  std::vector<float> ssdf(size_t(vertices) * vtexels);
+  std::vector<float> staging(size_t(std::min(st.batch_vertices, vertices)) * texels);
+  out.maps_peak_bytes = uint64_t(maps16.size()) * sizeof(uint16_t) + uint64_t(staging.size()) * sizeof(float);
   {
-    std::unique_ptr<DeviceMapBaker> device;
-    std::unique_ptr<Bvh> bvh;
-    std::unique_ptr<EmbreeScene> embree;
-    out.device_bake = context != nullptr && st.use_device;
-    if (out.device_bake) {
-      bvh = std::make_unique<Bvh>(build_bvh(scene.positions, scene.triangles));
-      device = std::make_unique<DeviceMapBaker>(*context, scene, *bvh);
-    } else {
-      embree = std::make_unique<EmbreeScene>(scene.positions, scene.triangles);
-    }
-    if (progress) progress({BakeStage::Maps, 0, vertices, ms_since(t0)});
-    for (uint32_t done = 0; done < vertices;) {
-      const uint32_t count = std::min(st.batch_vertices, vertices - done);
-      const std::span<float> dst =
-          std::span<float>(maps).subspan(st.maps_f16 ? 0 : size_t(done) * texels, size_t(count) * texels);
-      if (device) out.rays += device->bake(st.maps, st.vertex_begin + done, count, dst, st.max_device_batch_bytes).rays;
-      else out.rays += bake_maps_embree(scene, *embree, st.maps, st.vertex_begin + done, count, dst);
-      if (st.maps_f16) to_half(dst, maps16.data() + size_t(done) * texels);
-      done += count;
+    MapTracer tracer(scene, context, st);
+    out.device_bake = tracer.device();
+    std::vector<BakeCache::ShardEntry> entries;
+    if (shards) entries = shards->list_shards(scene, st);
+    uint32_t done = 0;
+    const auto report = [&](uint32_t n) {
+      done += n;
       if (progress) progress({BakeStage::Maps, done, vertices, ms_since(t0)});
+    };
+    report(0);
+    for (uint32_t cursor = 0; cursor < vertices;) {
+      // The shard that covers the cursor and reaches furthest; a bad one is warned about and dropped.
+      std::optional<MapShard> shard;
+      while (!shard) {
+        auto best = entries.end();
+        for (auto it = entries.begin(); it != entries.end(); ++it)
+          if (it->vertex_begin <= cursor && cursor < it->vertex_end &&
+              (best == entries.end() || it->vertex_end > best->vertex_end))
+            best = it;
+        if (best == entries.end()) break;
+        try {
+          shard = read_shard(best->path, scene, with_range(st, best->vertex_begin, best->vertex_end));
+        } catch (const BakeFileError& e) {
+          log_warning(fmt::format("bake cache: shard {}: {}; tracing its vertices again", best->path, e.what()));
+          entries.erase(best);
+        }
+      }
+      if (shard) {
+        const uint32_t b = shard->parameters.vertex_begin, e = shard->parameters.vertex_end;
+        const size_t skip = cursor - b, n = e - cursor;
+        std::copy_n(shard->maps.begin() + skip * texels, n * texels, maps16.begin() + size_t(cursor) * texels);
+        std::copy_n(shard->visibility.begin() + skip * vtexels, n * vtexels, ssdf.begin() + size_t(cursor) * vtexels);
+        out.shard_vertices += uint32_t(n);
+        ++out.shards_used;
+        cursor = e;
+        report(uint32_t(n));
+        continue;
+      }
+      // Trace up to the next shard, in checkpoint pieces when asked.
+      uint32_t next = vertices;
+      for (const auto& entry : entries)
+        if (entry.vertex_begin > cursor) next = std::min(next, entry.vertex_begin);
+      const uint32_t piece = shards && st.checkpoint_vertices > 0 ? st.checkpoint_vertices : next - cursor;
+      for (uint32_t b = cursor; b < next;) {
+        const uint32_t n = std::min(piece, next - b);
+        const TraceTotals totals = trace_rows(tracer, st, b, n, maps16.data() + size_t(b) * texels,
+                                              ssdf.data() + size_t(b) * vtexels, staging, report);
+        out.rays += totals.rays;
+        out.times.ssdf_ms += totals.ssdf_ms;
+        if (shards && st.checkpoint_vertices > 0 && n < vertices) {
+          const BakeSettings range = with_range(st, b, b + n);
+          MapShard ckpt;
+          ckpt.geometry_hash = out.geometry_hash;
+          ckpt.parameters = bake_parameters(scene, range, 0);
+          ckpt.parameters.parameters_hash = maps_hash(range);
+          ckpt.parameters.visibility_terms = 0;
+          ckpt.texels = texels;
+          ckpt.visibility_texels = vtexels;
+          ckpt.maps.assign(maps16.begin() + size_t(b) * texels, maps16.begin() + size_t(b + n) * texels);
+          ckpt.visibility.assign(ssdf.begin() + size_t(b) * vtexels, ssdf.begin() + size_t(b + n) * vtexels);
+          shards->store_shard(scene, range, ckpt, true);
+        }
+        b += n;
+      }
+      cursor = next;
     }
   }
+  staging = {};
   out.times.maps_ms = ms_since(t0);
 
   // 2. PCA of the maps.
   t0 = std::chrono::steady_clock::now();
-  std::unique_ptr<RowSource> matrix_source;
-  if (st.maps_f16) {
-    maps = {};  // the staging buffer is not needed any more
-    matrix_source = std::make_unique<GeneratedRowSource>(
-        vertices, texels,
-        [&](uint64_t row, std::span<float> values) { from_half(maps16.data() + row * texels, values); }, 256,
-        "distance maps (float16)");
-  } else {
-    matrix_source = std::make_unique<MatrixRowSource>(vertices, texels, maps, "distance maps");
-  }
-  const RowSource& matrix = *matrix_source;
-  PcaOptions opts;
-  opts.components = st.terms;
-  opts.oversampling = st.pca_oversampling;
-  opts.max_iterations = st.pca_max_iterations;
-  opts.seed = st.pca_seed;
-  opts.threads = st.maps.threads;
+  const GeneratedRowSource matrix(
+      vertices, texels, [&](uint64_t row, std::span<float> values) { from_half(maps16.data() + row * texels, values); },
+      256, "distance maps (float16)");
   const uint64_t max_passes = uint64_t(st.pca_max_iterations) + 1;
   if (progress) progress({BakeStage::Pca, 0, max_passes, 0.0});
   const ProgressRowSource watched(matrix, [&](uint64_t passes) {
     if (progress) progress({BakeStage::Pca, passes, max_passes, ms_since(t0)});
   });
-  const PcaResult pca = pca_power_iteration(watched, opts);
+  const PcaResult pca = pca_power_iteration(watched, pca_options(st, st.terms));
   out.pca_iterations = pca.iterations;
   out.pca_converged = pca.converged;
   out.times.pca_ms = ms_since(t0);
@@ -282,6 +565,32 @@ BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSetting
   out.total_variance = pca.total_variance;
   out.residual_ratio = residual_variance_ratio(pca, nd);
   out.explained_variance = 1.0 - out.residual_ratio;
+
+  // 5. The visibility's PCA and coefficients.
+  t0 = std::chrono::steady_clock::now();
+  if (progress) progress({BakeStage::Visibility, 0, 1, 0.0});
+  {
+    const MatrixRowSource vis_matrix(vertices, vtexels, ssdf, "visibility (SSDF) maps");
+    const PcaResult vpca = pca_power_iteration(vis_matrix, pca_options(st, st.visibility_terms));
+    const std::vector<double> vcoeff = project_rows(vpca, vis_matrix, st.visibility_terms, st.maps.threads);
+    VisibilityBake& vis = out.visibility;
+    vis.resolution = st.visibility_resolution;
+    vis.texels = vtexels;
+    vis.terms = st.visibility_terms;
+    vis.mean = to_float32(vpca.mean);
+    vis.eigenvectors = to_float32(vpca.eigenvectors);
+    vis.eigenvalues = to_float32(vpca.eigenvalues);
+    vis.coefficients = to_float32(vcoeff);
+    vis.total_variance = vpca.total_variance;
+    vis.explained_variance = 1.0 - residual_variance_ratio(vpca, vis.terms);
+  }
+  out.times.visibility_ms = ms_since(t0);
+  if (progress) progress({BakeStage::Visibility, 1, 1, out.times.visibility_ms});
+
+  // 6. Statistics.
+  t0 = std::chrono::steady_clock::now();
+  out.statistics = measure_statistics(scene, st, out, maps16, ssdf);
+  out.times.statistics_ms = ms_since(t0);
   out.parameters = bake_parameters(scene, st, nd);
   out.times.total_ms = ms_since(t_start);
   return out;
@@ -290,11 +599,23 @@ BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSetting
 std::vector<BakeSection> bake_sections(const BakeOutputs& o, bool f16) {
   const ElementType storage = f16 ? ElementType::F16 : ElementType::F32;
   const float total = float(o.total_variance);
+  const VisibilityBake& v = o.visibility;
+  const float vtotal = float(v.total_variance);
+  const BakeStatistics& s = o.statistics;
+  const float stats[kStatisticsFields] = {float(s.sampled_vertices), float(s.mean_relative_error),
+                                          float(s.p99_relative_error), float(s.class_flips),
+                                          float(s.visibility_sign_flips)};
   return {make_float_section(kSectionMean, storage, o.mean, 1, o.texels),
           make_float_section(kSectionEigenvectors, storage, o.eigenvectors, o.terms, o.texels),
           make_float_section(kSectionEigenvalues, ElementType::F32, o.eigenvalues, 1, o.terms),
           make_float_section(kSectionCoefficients, storage, o.coefficients, o.vertices, o.terms),
-          make_float_section(kSectionTotalVariance, ElementType::F32, std::span<const float>(&total, 1), 1, 1)};
+          make_float_section(kSectionTotalVariance, ElementType::F32, std::span<const float>(&total, 1), 1, 1),
+          make_float_section(kSectionVisibilityMean, storage, v.mean, 1, v.texels),
+          make_float_section(kSectionVisibilityEigenvectors, storage, v.eigenvectors, v.terms, v.texels),
+          make_float_section(kSectionVisibilityEigenvalues, ElementType::F32, v.eigenvalues, 1, v.terms),
+          make_float_section(kSectionVisibilityCoefficients, storage, v.coefficients, o.vertices, v.terms),
+          make_float_section(kSectionVisibilityTotalVariance, ElementType::F32, std::span<const float>(&vtotal, 1), 1, 1),
+          make_float_section(kSectionStatistics, ElementType::F32, stats, 1, kStatisticsFields)};
 }
 
 void write_bake(const std::string& path, const BakeOutputs& o, bool store_f16) {
@@ -308,6 +629,8 @@ BakeOutputs read_bake(const std::string& path, const Scene& scene, const BakeSet
   const BakeSettings st = resolve_settings(scene, settings);
   const uint32_t vertices = st.vertex_end - st.vertex_begin;
   const uint32_t texels = st.maps.resolution * st.maps.resolution;
+  const uint32_t vtexels = st.visibility_resolution * st.visibility_resolution;
+  const uint32_t nv = st.visibility_terms;
   const BakeParameters expected = bake_parameters(scene, st, st.terms);
   BakeExpectation ex;
   ex.geometry_hash = geometry_hash(scene);
@@ -317,7 +640,13 @@ BakeOutputs read_bake(const std::string& path, const Scene& scene, const BakeSet
                  {kSectionEigenvectors, ElementType::F32, std::nullopt, texels, true},
                  {kSectionEigenvalues, ElementType::F32, 1, std::nullopt, false},
                  {kSectionCoefficients, ElementType::F32, vertices, std::nullopt, true},
-                 {kSectionTotalVariance, ElementType::F32, 1, 1, false}};
+                 {kSectionTotalVariance, ElementType::F32, 1, 1, false},
+                 {kSectionVisibilityMean, ElementType::F32, 1, vtexels, true},
+                 {kSectionVisibilityEigenvectors, ElementType::F32, nv, vtexels, true},
+                 {kSectionVisibilityEigenvalues, ElementType::F32, 1, nv, false},
+                 {kSectionVisibilityCoefficients, ElementType::F32, vertices, nv, true},
+                 {kSectionVisibilityTotalVariance, ElementType::F32, 1, 1, false},
+                 {kSectionStatistics, ElementType::F32, 1, kStatisticsFields, false}};
   const BakeFile file = read_bake_file(path, ex);
   const BakeParameters& p = file.header.parameters;
   if (st.max_residual > 0.0) {
@@ -350,6 +679,20 @@ BakeOutputs read_bake(const std::string& path, const Scene& scene, const BakeSet
   o.eigenvalues = section_floats(file.section(kSectionEigenvalues));
   o.coefficients = section_floats(file.section(kSectionCoefficients));
   o.total_variance = section_floats(file.section(kSectionTotalVariance))[0];
+  VisibilityBake& v = o.visibility;
+  v.resolution = st.visibility_resolution;
+  v.texels = vtexels;
+  v.terms = nv;
+  v.mean = section_floats(file.section(kSectionVisibilityMean));
+  v.eigenvectors = section_floats(file.section(kSectionVisibilityEigenvectors));
+  v.eigenvalues = section_floats(file.section(kSectionVisibilityEigenvalues));
+  v.coefficients = section_floats(file.section(kSectionVisibilityCoefficients));
+  v.total_variance = section_floats(file.section(kSectionVisibilityTotalVariance))[0];
+  double vexplained = 0.0;
+  for (float e : v.eigenvalues) vexplained += e;
+  v.explained_variance = v.total_variance > 0.0 ? std::min(1.0, vexplained / v.total_variance) : 1.0;
+  const std::vector<float> stats = section_floats(file.section(kSectionStatistics));
+  o.statistics = {uint32_t(stats[0]), stats[1], stats[2], stats[3], stats[4]};
   double explained = 0.0;
   for (float e : o.eigenvalues) explained += e;
   o.explained_variance = o.total_variance > 0.0 ? std::min(1.0, explained / o.total_variance) : 1.0;
@@ -425,6 +768,84 @@ std::string BakeCache::store(const Scene& scene, const BakeSettings& settings, c
   return path;
 }
 
+std::string BakeCache::shard_path_for(const Scene& scene, const BakeSettings& settings, bool checkpoint) const {
+  const BakeSettings st = resolve_settings(scene, settings);
+  return (fs::path(dir_) / fmt::format("{:016x}-{:016x}-{}-{}{}.sgbshard", geometry_hash(scene), maps_hash(st),
+                                       st.vertex_begin, st.vertex_end, checkpoint ? ".ckpt" : ""))
+      .string();
+}
+
+std::optional<MapShard> BakeCache::load_shard(const Scene& scene, const BakeSettings& settings) const {
+  for (bool checkpoint : {false, true}) {
+    const std::string path = shard_path_for(scene, settings, checkpoint);
+    try {
+      return read_shard(path, scene, settings);
+    } catch (const BakeFileError& e) {
+      if (e.kind() == BakeFileErrorKind::Unreadable) throw;
+      if (e.kind() == BakeFileErrorKind::Corrupt || e.kind() == BakeFileErrorKind::SectionMismatch)
+        log_warning(fmt::format("bake cache: {}; tracing the shard again", e.what()));
+    }
+  }
+  return std::nullopt;
+}
+
+std::string BakeCache::store_shard(const Scene& scene, const BakeSettings& settings, const MapShard& shard,
+                                   bool checkpoint) const {
+  std::error_code ec;
+  fs::create_directories(dir_, ec);
+  if (ec) throw Error(fmt::format("bake cache: cannot create the folder {}: {}. Choose another with --cache or SGB_CACHE_DIR",
+                                  dir_, ec.message()));
+  const std::string path = shard_path_for(scene, settings, checkpoint);
+  write_shard(path, shard);
+  return path;
+}
+
+std::vector<BakeCache::ShardEntry> BakeCache::list_shards(const Scene& scene, const BakeSettings& settings) const {
+  const BakeSettings st = resolve_settings(scene, settings);
+  const std::string prefix = fmt::format("{:016x}-{:016x}-", geometry_hash(scene), maps_hash(st));
+  std::vector<ShardEntry> entries;
+  std::error_code ec;
+  if (!fs::is_directory(dir_, ec)) return entries;
+  for (fs::directory_iterator it(dir_, ec), end; !ec && it != end; it.increment(ec)) {
+    std::string name = it->path().filename().string();
+    if (name.size() <= prefix.size() || name.compare(0, prefix.size(), prefix) != 0) continue;
+    std::string_view rest = std::string_view(name).substr(prefix.size());
+    ShardEntry entry;
+    if (rest.ends_with(".ckpt.sgbshard")) {
+      rest.remove_suffix(std::string_view(".ckpt.sgbshard").size());
+      entry.checkpoint = true;
+    } else if (rest.ends_with(".sgbshard")) {
+      rest.remove_suffix(std::string_view(".sgbshard").size());
+    } else {
+      continue;
+    }
+    const size_t dash = rest.find('-');
+    if (dash == std::string_view::npos) continue;
+    const auto number = [](std::string_view t, uint32_t& v) {
+      const auto r = std::from_chars(t.data(), t.data() + t.size(), v);
+      return !t.empty() && r.ec == std::errc() && r.ptr == t.data() + t.size();
+    };
+    if (!number(rest.substr(0, dash), entry.vertex_begin) || !number(rest.substr(dash + 1), entry.vertex_end) ||
+        entry.vertex_begin >= entry.vertex_end || entry.vertex_end > scene.positions.size())
+      continue;
+    entry.path = it->path().string();
+    entries.push_back(std::move(entry));
+  }
+  std::sort(entries.begin(), entries.end(), [](const ShardEntry& a, const ShardEntry& b) {
+    return std::tie(a.vertex_begin, a.vertex_end, a.checkpoint) < std::tie(b.vertex_begin, b.vertex_end, b.checkpoint);
+  });
+  return entries;
+}
+
+uint32_t BakeCache::remove_checkpoints(const Scene& scene, const BakeSettings& settings) const {
+  uint32_t removed = 0;
+  for (const ShardEntry& e : list_shards(scene, settings)) {
+    std::error_code ec;
+    if (e.checkpoint && fs::remove(e.path, ec)) ++removed;
+  }
+  return removed;
+}
+
 BakeOutputs load_or_bake(const BakeCache& cache, const Scene& scene, vk::Context* context, const BakeSettings& settings,
                          const BakeProgressFn& progress, bool* hit) {
   if (std::optional<BakeOutputs> cached = cache.load(scene, settings)) {
@@ -432,8 +853,9 @@ BakeOutputs load_or_bake(const BakeCache& cache, const Scene& scene, vk::Context
     return std::move(*cached);
   }
   if (hit) *hit = false;
-  BakeOutputs out = run_bake(scene, context, settings, progress);
+  BakeOutputs out = run_bake(scene, context, settings, progress, &cache);
   cache.store(scene, settings, out);
+  cache.remove_checkpoints(scene, settings);
   return out;
 }
 

@@ -1,15 +1,19 @@
 // bake: the precompute of a scene (issue 5) ahead of time, into the bake cache (the renderer reads it from issue 6 on).
 //
 //   bake --scene <manifest.json> [--resolution R] [--terms N_D | --max-error E] [--cache DIR]
-//        [--vertices A:B] [--device auto|gpu|cpu|embree|<name>] [--out FILE] [--f16]
+//        [--vertices A:B] [--visibility-resolution R_v] [--visibility-terms N_V] [--checkpoint N]
+//        [--device auto|gpu|cpu|embree|<name>] [--out FILE] [--f16]
 //
 // Answers from the cache when it holds the bake (the summary says "from the cache"), else bakes
-// (maps, PCA, coefficients: bake/bake_service.h), stores the bake in the cache and, with --out,
-// writes a copy there too. Progress with an ETA on stderr when it is a terminal; per-stage times
-// and a summary on stdout. Exit codes (tools::run): 0 done, 2 bad flags or input (nothing is
-// written), 1 any other failure.
+// (maps and visibility, PCA, coefficients: bake/bake_service.h), stores the bake in the cache and,
+// with --out, writes a copy there too. Progress with an ETA on stderr when it is a terminal;
+// per-stage times and a summary on stdout. Exit codes (tools::run): 0 done, 2 bad flags or input
+// (nothing is written), 1 any other failure.
 //
-// --vertices A:B bakes the shard [A, B) with its own PCA; merging shards is not implemented yet.
+// --vertices A:B traces only the shard [A, B) (maps and visibility, no PCA) into the cache. A later
+// `bake` without --vertices reads the shards it finds there instead of tracing those vertices and
+// runs the PCA over everything: that is the merge. --checkpoint N stores the traced vertices as
+// checkpoint shards of N vertices, so a killed bake resumes; they are removed once the bake is stored.
 #include <fmt/format.h>
 #include <unistd.h>
 
@@ -57,7 +61,7 @@ void parse_vertex_range(const std::string& text, uint32_t& begin, uint32_t& end)
 int main(int argc, char** argv) {
   CLI::App app{"sgbounce bake: per-vertex distance maps, their PCA and coefficients, into the bake cache", "bake"};
   std::string scene_path, cache_dir = bake::default_bake_cache_dir(), vertices, out_path;
-  uint32_t resolution = 128, terms = 48;
+  uint32_t resolution = 128, terms = 48, visibility_resolution = 0, visibility_terms = 0, checkpoint = 0;
   double max_error = 0.0;
   bool f16 = false;
   tools::DeviceFlags device;
@@ -71,7 +75,16 @@ int main(int argc, char** argv) {
                         ->check(CLI::Range(0.0, 1.0));
   error_opt->excludes(terms_opt);
   app.add_option("--cache", cache_dir, "cache folder")->capture_default_str();
-  app.add_option("--vertices", vertices, "bake only the vertices [A, B) (a shard), as A:B");
+  app.add_option("--vertices", vertices,
+                 "trace only the vertices [A, B) as A:B: a shard, which a later bake without --vertices merges");
+  app.add_option("--visibility-resolution", visibility_resolution,
+                 "R_v, the SSDF visibility maps' resolution, dividing R (default min(32, R))")
+      ->check(CLI::Range(1u, 1024u));
+  app.add_option("--visibility-terms", visibility_terms, "N_V, the visibility PCA's terms (default min(32, R_v^2))")
+      ->check(CLI::Range(1u, 1u << 20));
+  app.add_option("--checkpoint", checkpoint,
+                 "store traced maps every N vertices as checkpoint shards, so that a killed bake resumes")
+      ->check(CLI::Range(1u, 1u << 30));
   app.add_option("--device", device.device,
                  "auto (a GPU if present, else lavapipe), gpu, cpu, a substring of the Vulkan device name, "
                  "or embree (the CPU bake, no Vulkan)")
@@ -88,6 +101,9 @@ int main(int argc, char** argv) {
     settings.terms = max_error > 0.0 ? std::min(terms, resolution * resolution) : terms;
     settings.max_residual = max_error;
     settings.store_f16 = f16;
+    settings.visibility_resolution = visibility_resolution;
+    settings.visibility_terms = visibility_terms;
+    settings.checkpoint_vertices = checkpoint;
     settings.use_device = device.device != "embree";
     if (!vertices.empty()) parse_vertex_range(vertices, settings.vertex_begin, settings.vertex_end);
     if (!out_path.empty() && fs::is_directory(out_path))
@@ -99,60 +115,107 @@ int main(int argc, char** argv) {
     const bake::BakeSettings resolved = bake::resolve_settings(scene, settings);  // bad settings: exit 2 before any work
 
     const bake::BakeCache cache(cache_dir);
+    const bool shard = resolved.vertex_begin != 0 || resolved.vertex_end != scene.positions.size();
+    if (shard && !out_path.empty())
+      throw InputError("--out with --vertices: a shard goes to the cache only (the merge reads it there)");
+    std::unique_ptr<vk::Context> context;
+    std::string maps_from = "the Embree CPU bake";
+    const auto make_context = [&] {
+      if (settings.use_device && !context) {
+        context = std::make_unique<vk::Context>(tools::context_options(device));
+        maps_from = fmt::format("the compute bake on {}", context->device_info().name);
+      }
+    };
+    const bool terminal = ::isatty(STDERR_FILENO) == 1;
+    const auto progress = [&](const bake::BakeProgress& p) {
+      if (!terminal) return;
+      std::string line;
+      if (p.stage == bake::BakeStage::Maps) {
+        const double eta_s = p.done ? p.stage_ms * 1e-3 * double(p.total - p.done) / double(p.done) : 0.0;
+        line = fmt::format("maps {}/{} vertices ({:.0f}%), ETA {}", p.done, p.total,
+                           p.total ? 100.0 * double(p.done) / double(p.total) : 100.0,
+                           p.done ? format_duration(eta_s) : "?");
+      } else if (p.stage == bake::BakeStage::Pca) {
+        line = fmt::format("pca pass {} (at most {}), {}", p.done, p.total, format_duration(p.stage_ms * 1e-3));
+      } else {
+        line = to_string(p.stage);
+      }
+      std::fprintf(stderr, "\r\033[Kbake: %s", line.c_str());
+      std::fflush(stderr);
+    };
+    const auto clear_progress = [&] {
+      if (terminal) std::fprintf(stderr, "\r\033[K");
+    };
+    std::error_code ec;
+
+    if (shard) {
+      const std::string shard_path = cache.shard_path_for(scene, settings);
+      std::optional<bake::MapShard> result = cache.load_shard(scene, settings);
+      const bool hit = result.has_value();
+      if (!hit) {
+        make_context();
+        result = bake::run_shard(scene, context.get(), settings, progress);
+        clear_progress();
+        cache.store_shard(scene, settings, *result);
+      }
+      const bake::MapShard& r = *result;
+      fmt::print("bake: scene '{}', shard {}:{} of {} vertices, {}x{} maps ({} texels), {}x{} visibility{}\n",
+                 loaded.manifest.name, resolved.vertex_begin, resolved.vertex_end, scene.positions.size(), resolution,
+                 resolution, r.texels, resolved.visibility_resolution, resolved.visibility_resolution,
+                 hit ? ", from the cache" : "");
+      if (!hit) {
+        fmt::print("  maps from {}\n", maps_from);
+        fmt::print("  {:<14} {:10.1f} ms  ({} rays, {:.2f} Mrays/s; SSDF {:.1f} ms of it)\n", "maps", r.maps_ms, r.rays,
+                   r.maps_ms > 0 ? double(r.rays) / (r.maps_ms * 1e3) : 0.0, r.ssdf_ms);
+      }
+      fmt::print("  {} {} ({}); `bake` without --vertices merges the shards it finds\n", hit ? "cache file" : "wrote",
+                 shard_path, format_bytes(fs::file_size(shard_path, ec)));
+      return 0;
+    }
+
     const std::string cache_path = cache.path_for(scene, settings);
     std::optional<bake::BakeOutputs> result = cache.load(scene, settings);
     const bool hit = result.has_value();
-    std::string maps_from = "the cache";
     if (!hit) {
-      std::unique_ptr<vk::Context> context;
-      if (settings.use_device) {
-        context = std::make_unique<vk::Context>(tools::context_options(device));
-        maps_from = fmt::format("the compute bake on {}", context->device_info().name);
-      } else {
-        maps_from = "the Embree CPU bake";
-      }
-      const bool terminal = ::isatty(STDERR_FILENO) == 1;
-      const auto progress = [&](const bake::BakeProgress& p) {
-        if (!terminal) return;
-        std::string line;
-        if (p.stage == bake::BakeStage::Maps) {
-          const double eta_s = p.done ? p.stage_ms * 1e-3 * double(p.total - p.done) / double(p.done) : 0.0;
-          line = fmt::format("maps {}/{} vertices ({:.0f}%), ETA {}", p.done, p.total,
-                             p.total ? 100.0 * double(p.done) / double(p.total) : 100.0,
-                             p.done ? format_duration(eta_s) : "?");
-        } else if (p.stage == bake::BakeStage::Pca) {
-          line = fmt::format("pca pass {} (at most {}), {}", p.done, p.total, format_duration(p.stage_ms * 1e-3));
-        } else {
-          line = "coefficients";
-        }
-        std::fprintf(stderr, "\r\033[Kbake: %s", line.c_str());
-        std::fflush(stderr);
-      };
-      result = bake::run_bake(scene, context.get(), settings, progress);
-      if (terminal) std::fprintf(stderr, "\r\033[K");
+      make_context();
+      result = bake::run_bake(scene, context.get(), settings, progress, &cache);
+      clear_progress();
       cache.store(scene, settings, *result);
+      cache.remove_checkpoints(scene, settings);
     }
     if (!out_path.empty()) bake::write_bake(out_path, *result, settings.store_f16);
 
     const bake::BakeOutputs& r = *result;
-    fmt::print("bake: scene '{}', vertices {}:{} of {}, {}x{} maps ({} texels){}\n", loaded.manifest.name,
-               resolved.vertex_begin, resolved.vertex_end, scene.positions.size(), resolution, resolution, r.texels,
+    fmt::print("bake: scene '{}', {} vertices, {}x{} maps ({} texels), {}x{} visibility{}\n", loaded.manifest.name,
+               scene.positions.size(), resolution, resolution, r.texels, r.visibility.resolution, r.visibility.resolution,
                hit ? ", from the cache" : "");
     if (!hit) {
-      fmt::print("  maps from {}\n", maps_from);
-      fmt::print("  {:<14} {:10.1f} ms  ({} rays, {:.2f} Mrays/s; maps buffer {})\n", "maps", r.times.maps_ms, r.rays,
-                 r.times.maps_ms > 0 ? double(r.rays) / (r.times.maps_ms * 1e3) : 0.0, format_bytes(r.maps_peak_bytes));
+      fmt::print("  maps from {}{}\n", r.rays ? maps_from : "no tracing",
+                 r.shards_used ? fmt::format("; {} vertices read from {} shard{}", r.shard_vertices, r.shards_used,
+                                             r.shards_used == 1 ? "" : "s")
+                               : "");
+      fmt::print("  {:<14} {:10.1f} ms  ({} rays, {:.2f} Mrays/s; SSDF {:.1f} ms of it; maps buffer {})\n", "maps",
+                 r.times.maps_ms, r.rays, r.times.maps_ms > 0 ? double(r.rays) / (r.times.maps_ms * 1e3) : 0.0,
+                 r.times.ssdf_ms, format_bytes(r.maps_peak_bytes));
       fmt::print("  {:<14} {:10.1f} ms  ({} iterations, {})\n", "pca", r.times.pca_ms, r.pca_iterations,
                  r.pca_converged ? "converged" : "NOT converged: stopped at the iteration limit");
       fmt::print("  {:<14} {:10.1f} ms\n", "coefficients", r.times.coefficients_ms);
+      fmt::print("  {:<14} {:10.1f} ms\n", "visibility", r.times.visibility_ms);
+      fmt::print("  {:<14} {:10.1f} ms\n", "statistics", r.times.statistics_ms);
       fmt::print("  {:<14} {:10.1f} ms\n", "total", r.times.total_ms);
     }
     fmt::print("  vertices {}, texels {}, N_D {}, explained variance {:.6f}, residual ratio {:.6f}\n", r.vertices,
                r.texels, r.terms, r.explained_variance, r.residual_ratio);
+    const bake::BakeStatistics& st = r.statistics;
+    fmt::print("  reconstruction ({} sampled vertices): relative distance error mean {:.4f}, p99 {:.4f}; "
+               "hit/miss flips {:.4f}%\n",
+               st.sampled_vertices, st.mean_relative_error, st.p99_relative_error, 100.0 * st.class_flips);
+    fmt::print("  visibility: texels {}, N_V {}, explained variance {:.6f}, visible/occluded flips {:.4f}%\n",
+               r.visibility.texels, r.visibility.terms, r.visibility.explained_variance,
+               100.0 * st.visibility_sign_flips);
     for (const bake::BakeSection& s : bake::bake_sections(r, settings.store_f16))
-      fmt::print("  section {:<15} {:>6} x {:<6} {}  {}\n", s.name, s.rows, s.columns, to_string(s.type),
+      fmt::print("  section {:<25} {:>6} x {:<6} {}  {}\n", s.name, s.rows, s.columns, to_string(s.type),
                  format_bytes(s.bytes.size()));
-    std::error_code ec;
     fmt::print("  {} {} ({})\n", hit ? "cache file" : "wrote", cache_path, format_bytes(fs::file_size(cache_path, ec)));
     if (!out_path.empty()) fmt::print("  wrote {} ({})\n", out_path, format_bytes(fs::file_size(out_path, ec)));
     return 0;

@@ -321,7 +321,7 @@ TEST_F(BakeFileTest, BytesAreLaidOutAsDocumented) {
   const std::vector<uint8_t> b = small_file_bytes();
   ASSERT_EQ(b.size(), 520u);  // 120 + 3 x 72 = 336 -> 384 + 24 = 408 -> 448 + 10 = 458 -> 512 + 8 = 520
   EXPECT_EQ(std::memcmp(b.data(), "SGBBAKE\0", 8), 0);
-  EXPECT_EQ(get<uint32_t>(b, kAtVersion), 1u);
+  EXPECT_EQ(get<uint32_t>(b, kAtVersion), kBakeFormatVersion);
   EXPECT_EQ(get<uint32_t>(b, kAtHeaderSize), 120u);
   EXPECT_EQ(get<uint64_t>(b, kAtFileSize), 520u);
   EXPECT_EQ(get<uint64_t>(b, kAtGeometryHash), 0xFEEDFACECAFEBEEFull);
@@ -521,7 +521,7 @@ TEST_F(BakeFileTest, CraftedHeadersAndTablesAreRejected) {
        },
        "the sections end at byte 520, but the file has 528 bytes"},
       {"vertex range", [&](auto& b) { put<uint32_t>(b, kAtParameters + 8, 20); }, "vertex range [20, 12) of 40"},
-      {"reserved parameter", [&](auto& b) { put<uint64_t>(b, kAtParameters + 56, 5); }, "reserved[1] is 0x5"},
+      {"reserved parameter", [&](auto& b) { put<uint64_t>(b, kAtParameters + 64, 5); }, "reserved[1] is 0x5"},
   };
   for (const auto& c : cases) {
     std::vector<uint8_t> b = good;
@@ -605,8 +605,8 @@ TEST_F(BakeFileTest, HugeClaimsFailFastWithoutAllocating) {
 
 TEST_F(BakeFileTest, OtherFormatVersionsAskForARebake) {
   const std::vector<uint8_t> good = small_file_bytes();
-  const std::string path = file("v2.bake");
-  for (uint32_t version : {0u, 2u}) {
+  const std::string path = file("other-version.bake");
+  for (uint32_t version : {0u, kBakeFormatVersion - 1, kBakeFormatVersion + 1}) {
     std::vector<uint8_t> b = good;
     put<uint32_t>(b, kAtVersion, version);
     write_bytes(path, b);
@@ -616,14 +616,14 @@ TEST_F(BakeFileTest, OtherFormatVersionsAskForARebake) {
     } catch (const BakeFileError& e) {
       EXPECT_EQ(e.kind(), BakeFileErrorKind::VersionMismatch);
       const std::string m = e.what();
-      EXPECT_NE(m.find(fmt::format("format version {}, this build of sgbounce reads version 1", version)), std::string::npos) << m;
-      EXPECT_NE(m.find(version > 1 ? "a newer build" : "an older build"), std::string::npos) << m;
+      EXPECT_NE(m.find(fmt::format("format version {}, this build of sgbounce reads version {}", version, kBakeFormatVersion)), std::string::npos) << m;
+      EXPECT_NE(m.find(version > kBakeFormatVersion ? "a newer build" : "an older build"), std::string::npos) << m;
       EXPECT_NE(m.find("`render` re-bakes automatically"), std::string::npos) << m;
     }
   }
-  // Just the first 12 bytes of a version-2 file: the version is what is reported.
+  // Just the first 12 bytes of a file of the next version: the version is what is reported.
   std::vector<uint8_t> b(good.begin(), good.begin() + 12);
-  put<uint32_t>(b, kAtVersion, 2);
+  put<uint32_t>(b, kAtVersion, kBakeFormatVersion + 1);
   write_bytes(path, b);
   EXPECT_EQ(error_kind(path), BakeFileErrorKind::VersionMismatch);
 }
@@ -738,8 +738,8 @@ TEST_F(BakeFileTest, TheWriterRefusesInvalidSectionsBeforeTouchingTheDisk) {
   header.parameters.vertex_end = 41;
   refuse({}, "vertex range [10, 41) of 40", header);
   header = test_header();
-  header.parameters.reserved[3] = 1;
-  refuse({}, "reserved[3]", header);
+  header.parameters.reserved[2] = 1;
+  refuse({}, "reserved[2]", header);
   EXPECT_THROW(make_float_section("n", ElementType::F32, four, 3, 1), Error);
   EXPECT_THROW(make_float_section("n", ElementType::U32, four, 2, 2), Error);
 }

@@ -89,6 +89,12 @@ void expect_same_bake(const bake::BakeOutputs& a, const bake::BakeOutputs& b) {
   EXPECT_EQ(a.eigenvectors, b.eigenvectors);
   EXPECT_EQ(a.eigenvalues, b.eigenvalues);
   EXPECT_EQ(a.coefficients, b.coefficients);
+  EXPECT_EQ(a.visibility.terms, b.visibility.terms);
+  EXPECT_EQ(a.visibility.mean, b.visibility.mean);
+  EXPECT_EQ(a.visibility.eigenvectors, b.visibility.eigenvectors);
+  EXPECT_EQ(a.visibility.coefficients, b.visibility.coefficients);
+  EXPECT_EQ(a.statistics.sampled_vertices, b.statistics.sampled_vertices);
+  EXPECT_FLOAT_EQ(float(a.statistics.mean_relative_error), float(b.statistics.mean_relative_error));
 }
 
 }  // namespace
@@ -105,7 +111,6 @@ TEST_F(BakeServiceTest, EndToEndFileReadsBackAndReconstructsWithThePredictedResi
   EXPECT_FALSE(out.device_bake);
   EXPECT_EQ(out.rays, uint64_t(V) * T);
   // float16 maps on the host, plus one float32 batch for staging.
-  ASSERT_TRUE(st.maps_f16);
   EXPECT_EQ(out.maps_peak_bytes, uint64_t(V) * T * 2 + uint64_t(std::min(st.batch_vertices, V)) * T * 4);
   EXPECT_TRUE(out.pca_converged);
   EXPECT_GT(out.explained_variance, 0.5);
@@ -116,7 +121,7 @@ TEST_F(BakeServiceTest, EndToEndFileReadsBackAndReconstructsWithThePredictedResi
   for (const bake::BakeProgress& p : seen) map_reports += p.stage == bake::BakeStage::Maps;
   EXPECT_EQ(map_reports, 1u + (V + 255) / 256);
   ASSERT_FALSE(seen.empty());
-  EXPECT_EQ(seen.back().stage, bake::BakeStage::Coefficients);
+  EXPECT_EQ(seen.back().stage, bake::BakeStage::Visibility);
 
   const bake::BakeParameters& p = out.parameters;
   EXPECT_EQ(p.map_resolution, 8u);
@@ -264,18 +269,107 @@ TEST_F(BakeServiceTest, MaxResidualChoosesTheSmallestTermsThatMeetIt) {
   expect_same_bake(chosen, again);
 }
 
-TEST_F(BakeServiceTest, ShardRecordsItsRange) {
+TEST_F(BakeServiceTest, ShardRecordsItsRangeAndAPartialRangeIsNoBake) {
   bake::BakeSettings st = small_settings();
   st.vertex_begin = 100;
   st.vertex_end = 400;
-  const bake::BakeOutputs out = bake::run_bake(bunny(), nullptr, st);
-  EXPECT_EQ(out.vertices, 300u);
-  EXPECT_EQ(out.parameters.vertex_begin, 100u);
-  EXPECT_EQ(out.parameters.vertex_end, 400u);
-  EXPECT_EQ(out.parameters.vertex_total, bunny().positions.size());
-  EXPECT_EQ(out.coefficients.size(), 300u * 8u);
-  EXPECT_NE(bake::parameters_hash(bake::resolve_settings(bunny(), st)),
-            bake::parameters_hash(bake::resolve_settings(bunny(), small_settings())));
+  const bake::MapShard shard = bake::run_shard(bunny(), nullptr, st);
+  EXPECT_EQ(shard.vertex_count(), 300u);
+  EXPECT_EQ(shard.parameters.vertex_begin, 100u);
+  EXPECT_EQ(shard.parameters.vertex_end, 400u);
+  EXPECT_EQ(shard.parameters.vertex_total, bunny().positions.size());
+  EXPECT_EQ(shard.parameters.pca_terms, 0u);
+  EXPECT_EQ(shard.maps.size(), 300u * 64u);
+  EXPECT_EQ(shard.visibility.size(), 300u * 64u);
+  EXPECT_EQ(shard.rays, 300u * 64u);
+  // The shard's key ignores the range and N_D, so the same maps serve every bake of these maps.
+  bake::BakeSettings other = st;
+  other.terms = 4;
+  other.vertex_begin = 0;
+  EXPECT_EQ(bake::maps_hash(bake::resolve_settings(bunny(), other)), bake::maps_hash(bake::resolve_settings(bunny(), st)));
+  other.visibility_resolution = 4;
+  EXPECT_NE(bake::maps_hash(bake::resolve_settings(bunny(), other)), bake::maps_hash(bake::resolve_settings(bunny(), st)));
+  try {
+    bake::run_bake(bunny(), nullptr, st);
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("is a shard"), std::string::npos) << e.what();
+  }
+}
+
+// Two overlapping shards in the cache, then a bake: it traces nothing, reads both and gives the
+// bake that tracing everything gives, bit for bit. A corrupt shard is warned about and traced again.
+TEST_F(BakeServiceTest, ShardsInTheCacheMergeIntoTheSameBake) {
+  const bake::BakeCache cache(cache_dir());
+  const uint32_t V = uint32_t(bunny().positions.size());
+  const bake::BakeOutputs direct = bake::run_bake(bunny(), nullptr, small_settings());
+  std::vector<std::string> shard_paths;
+  for (auto [b, e] : {std::pair{0u, 700u}, std::pair{500u, V}}) {
+    bake::BakeSettings st = small_settings();
+    st.vertex_begin = b;
+    st.vertex_end = e;
+    shard_paths.push_back(cache.store_shard(bunny(), st, bake::run_shard(bunny(), nullptr, st)));
+    ASSERT_TRUE(cache.load_shard(bunny(), st).has_value());
+  }
+  ASSERT_EQ(cache.list_shards(bunny(), small_settings()).size(), 2u);
+  bool hit = true;
+  const bake::BakeOutputs merged = bake::load_or_bake(cache, bunny(), nullptr, small_settings(), {}, &hit);
+  EXPECT_FALSE(hit);
+  EXPECT_EQ(merged.rays, 0u);
+  EXPECT_EQ(merged.shards_used, 2u);
+  EXPECT_EQ(merged.shard_vertices, V);
+  expect_same_bake(direct, merged);
+  EXPECT_EQ(cache.list_shards(bunny(), small_settings()).size(), 2u) << "shards a user made stay";
+
+  // Damage the second shard: the bake warns, traces [700, V) itself and still agrees.
+  fs::remove(cache.path_for(bunny(), small_settings()));
+  fs::resize_file(shard_paths[1], fs::file_size(shard_paths[1]) - 10);
+  WarningCapture capture;
+  const bake::BakeOutputs retraced = bake::load_or_bake(cache, bunny(), nullptr, small_settings());
+  ASSERT_EQ(capture.warnings.size(), 1u);
+  EXPECT_NE(capture.warnings[0].find(shard_paths[1]), std::string::npos) << capture.warnings[0];
+  EXPECT_EQ(retraced.shards_used, 1u);
+  EXPECT_EQ(retraced.shard_vertices, 700u);
+  EXPECT_EQ(retraced.rays, uint64_t(V - 700) * 64);
+  expect_same_bake(direct, retraced);
+}
+
+// The visibility section reconstructs the SSDF maps with the residual its eigenvalues predict, and
+// the statistics are those of the stored reconstruction.
+TEST_F(BakeServiceTest, VisibilityReconstructsTheSsdfMaps) {
+  const bake::BakeOutputs out = bake::run_bake(bunny(), nullptr, small_settings());
+  const bake::VisibilityBake& vis = out.visibility;
+  EXPECT_EQ(vis.resolution, 8u);
+  EXPECT_EQ(vis.terms, 32u);
+  EXPECT_GT(vis.explained_variance, 0.9);
+  bake::BakeSettings st = small_settings();
+  st.vertex_begin = 0;
+  const bake::MapShard shard = bake::run_shard(bunny(), nullptr, st);
+  const uint32_t sampled = std::min<uint32_t>(out.vertices, bake::kStatisticsVertices);
+  std::vector<bool> is_sampled(out.vertices, false);
+  for (uint32_t i = 0; i < sampled; ++i) is_sampled[uint64_t(i) * out.vertices / sampled] = true;
+  double residual = 0.0;
+  uint64_t wrong_sign = 0;
+  for (uint32_t v = 0; v < out.vertices; ++v)
+    for (uint32_t t = 0; t < vis.texels; ++t) {
+      float a = vis.mean[t];
+      for (uint32_t j = 0; j < vis.terms; ++j) a += vis.coefficients[v * vis.terms + j] * vis.eigenvectors[j * vis.texels + t];
+      const float truth = shard.visibility[size_t(v) * vis.texels + t];
+      ASSERT_LE(std::abs(truth), float(M_PI) + 1e-6f);
+      residual += (double(a) - truth) * (double(a) - truth);
+      if (is_sampled[v]) wrong_sign += (a > 0.0f) == std::signbit(truth);
+    }
+  residual /= out.vertices;
+  double kept = 0.0;
+  for (float e : vis.eigenvalues) kept += e;
+  EXPECT_NEAR(residual, vis.total_variance - kept, 2e-3 * vis.total_variance);
+  EXPECT_EQ(out.statistics.sampled_vertices, sampled);
+  EXPECT_LT(out.statistics.visibility_sign_flips, 0.1);
+  EXPECT_DOUBLE_EQ(out.statistics.visibility_sign_flips, double(wrong_sign) / (double(sampled) * vis.texels));
+  EXPECT_GT(out.statistics.mean_relative_error, 0.0);
+  EXPECT_GE(out.statistics.p99_relative_error, out.statistics.mean_relative_error);
+  EXPECT_GT(out.statistics.class_flips, 0.0);
+  EXPECT_LT(out.statistics.class_flips, 0.5);
 }
 
 TEST_F(BakeServiceTest, BadSettingsAreInputErrorsNamingEveryProblem) {
@@ -361,4 +455,34 @@ TEST_F(BakeServiceTest, KilledBakeLeavesNoEntryThatLoadsAndTheRerunSucceeds) {
   EXPECT_EQ(out.terms, 8u);
   bake::load_or_bake(cache, bunny(), nullptr, st, {}, &hit);
   EXPECT_TRUE(hit);
+}
+
+// With checkpoints, a bake killed midway through the maps resumes: the rerun reads the checkpoint
+// shards, traces only the rest, gives the same bake as an uninterrupted one and removes them.
+TEST_F(BakeServiceTest, KilledBakeWithCheckpointsResumes) {
+  const bake::BakeCache cache(cache_dir());
+  bake::BakeSettings st = small_settings();
+  st.checkpoint_vertices = 256;
+  const pid_t pid = ::fork();
+  ASSERT_GE(pid, 0) << std::strerror(errno);
+  if (pid == 0) {
+    bake::load_or_bake(cache, bunny(), nullptr, st, [&](const bake::BakeProgress& p) {
+      if (p.stage == bake::BakeStage::Maps && p.done >= p.total / 2) ::raise(SIGKILL);
+    });
+    ::_exit(0);
+  }
+  int status = 0;
+  ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL) << "status " << status;
+  EXPECT_FALSE(cache.load(bunny(), st).has_value());
+  const auto entries = cache.list_shards(bunny(), st);
+  ASSERT_GE(entries.size(), 3u) << "at least 768 of 1,839 vertices were checkpointed";
+  for (const auto& e : entries) EXPECT_TRUE(e.checkpoint) << e.path;
+  bool hit = true;
+  const bake::BakeOutputs resumed = bake::load_or_bake(cache, bunny(), nullptr, st, {}, &hit);
+  EXPECT_FALSE(hit);
+  EXPECT_EQ(resumed.shard_vertices, uint32_t(entries.size()) * 256);
+  EXPECT_EQ(resumed.rays, uint64_t(bunny().positions.size() - resumed.shard_vertices) * 64);
+  expect_same_bake(bake::run_bake(bunny(), nullptr, small_settings()), resumed);
+  EXPECT_TRUE(cache.list_shards(bunny(), st).empty()) << "checkpoints are removed once the bake is stored";
 }

@@ -687,8 +687,26 @@ TEST(BakeTool, BakesPrintsTheSummaryAndAnswersTheRerunFromTheCache) {
 
   ToolRun shard = run(kBake + args + " --vertices 10:50");
   ASSERT_EQ(shard.exit_code, 0) << shard.output;
-  EXPECT_TRUE(contains(shard.output, "vertices 10:50 of 1839")) << shard.output;
+  EXPECT_TRUE(contains(shard.output, "shard 10:50 of 1839")) << shard.output;
   EXPECT_FALSE(contains(shard.output, "from the cache")) << "a shard is its own entry\n" << shard.output;
+  for (const char* s : {"reconstruction (1024 sampled vertices)", "visibility: texels 16", "section vis-coefficients"})
+    EXPECT_TRUE(contains(r1.output, s)) << s << "\n" << r1.output;
+}
+
+// A farm's workflow: two shards baked separately, then the merge, which traces nothing.
+TEST(BakeTool, ShardsMergeWithoutTracing) {
+  const std::string dir = bake_dir("shards");
+  const std::string args = " --scene " + std::string(SGB_SCENES_DIR) + "/bunny.json --resolution 4 --terms 4 --device embree --cache " +
+                           dir + "/cache";
+  for (const char* range : {" --vertices 0:1000", " --vertices 1000:1839"}) {
+    ToolRun r = run(kBake + args + range);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_TRUE(contains(r.output, ".sgbshard")) << r.output;
+  }
+  ToolRun merged = run(kBake + args);
+  ASSERT_EQ(merged.exit_code, 0) << merged.output;
+  EXPECT_TRUE(contains(merged.output, "1839 vertices read from 2 shards")) << merged.output;
+  EXPECT_TRUE(contains(merged.output, "(0 rays")) << merged.output;
 }
 
 TEST(BakeTool, MaxErrorChoosesTheTerms) {
@@ -716,6 +734,8 @@ TEST(BakeTool, BadInputExitsWith2AndWritesNothing) {
       {scene + " --resolution 4 --vertices 10:5" + tail, "--vertices '10:5'"},
       {scene + " --resolution 4 --vertices 0:99999" + tail, "99999"},
       {scene + " --resolution 4 --no-such-flag" + tail, "--no-such-flag"},
+      {scene + " --resolution 4 --visibility-resolution 3" + tail, "visibility resolution 3 does not divide"},
+      {scene + " --resolution 4 --terms 4 --vertices 0:10" + tail, "--out with --vertices"},
   };
   for (const Case& c : cases) {
     ToolRun r = run(kBake + c.args);
