@@ -6,7 +6,7 @@ target_compile_definitions(sgb_tool_common PUBLIC
   SGB_DEFAULT_SCENE="${PROJECT_SOURCE_DIR}/scenes/paper.json")
 
 add_executable(sgb_render render.cpp)
-target_link_libraries(sgb_render PRIVATE sgb_tool_common)
+target_link_libraries(sgb_render PRIVATE sgb_tool_common sgb_bake)
 set_target_properties(sgb_render PROPERTIES OUTPUT_NAME render)
 
 add_executable(sgb_time time.cpp)

@@ -2,12 +2,20 @@
 // float EXR with the settings and per-pass times in its header; prints where it wrote. With
 // geometry, the EXR also holds the G-buffer as AOV layers (P, N, Ng, Z, albedo, triangle_id,
 // material_id, bary) unless --no-aovs is given.
+//
+// The bake (bake/bake_service.h): with --bake on, render loads the scene's bake from the cache
+// that `bake` fills (the same folder by default, --bake-cache), and bakes and stores it there when
+// the cache lacks it. --bake auto (the default) does so only when a pass of the frame reads the
+// bake; no pass does before the SG direct pass (issue 6), so auto bakes nothing yet. On a CPU
+// Vulkan device (lavapipe) the maps are traced with Embree (7x faster there, NOTES.md issue 5);
+// on a GPU with the compute bake. Both trace the same rays and share cache entries.
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "bake/bake_service.h"
 #include "core/error.h"
 #include "image/image_io.h"
 #include "image/png_srgb8.h"
@@ -28,6 +36,8 @@ int main(int argc, char** argv) {
   bool half = false;
   bool no_aovs = false;
   tools::DeviceFlags device;
+  std::string bake_mode = "auto", bake_cache = bake::default_bake_cache_dir();
+  uint32_t bake_resolution = 128, bake_terms = 48;
   app.add_option("--scene,-s,scene", scene, "scene manifest (.json) or environment map (.hdr, .exr)")->capture_default_str();
   app.add_option("--out,-o,--outfile", out, "output EXR (default: out/<scene name>.exr)");
   app.add_option("--width,-W", width, "image width in pixels (default: the manifest's)")->check(CLI::Range(1u, kMaxImageSide));
@@ -39,6 +49,16 @@ int main(int argc, char** argv) {
   app.add_flag("--no-aovs", no_aovs, "write only the radiance (R, G, B, A), not the G-buffer layers");
   app.add_flag("--half", half, "store half floats instead of float32 (values above 65504 become Inf)");
   app.add_option("--dump-graph", dump_graph, "write the compiled render graph to this file (Graphviz when it ends in .dot, text otherwise)");
+  app.add_option("--bake", bake_mode,
+                 "on: load the scene's bake from the cache, baking it when missing; off: never; auto: when a pass "
+                 "reads it (none yet)")
+      ->check(CLI::IsMember({"auto", "on", "off"}))
+      ->capture_default_str();
+  app.add_option("--bake-cache", bake_cache, "bake cache folder (the one `bake --cache` fills)")->capture_default_str();
+  app.add_option("--bake-resolution", bake_resolution, "map resolution R of the bake")
+      ->check(CLI::Range(1u, 1024u))
+      ->capture_default_str();
+  app.add_option("--bake-terms", bake_terms, "N_D of the bake")->check(CLI::Range(1u, 4096u))->capture_default_str();
   tools::add_device_flags(app, device);
   app.set_version_flag("--version", SGB_VERSION);
 
@@ -53,7 +73,25 @@ int main(int argc, char** argv) {
     for (const std::string& p : {out, preview, dump_graph})
       if (!p.empty() && fs::path(p).has_parent_path()) fs::create_directories(fs::path(p).parent_path());
 
+    // Checked before any work, so that bad bake settings lose nothing.
+    bake::BakeSettings bake_settings;
+    bake_settings.maps.resolution = bake_resolution;
+    bake_settings.terms = bake_terms;
+    const bool needs_bake = bake_mode == "on";  // auto: no pass reads the bake before issue 6
+    if (needs_bake && !loaded.scene)
+      throw InputError(fmt::format("--bake on: {} has no geometry to bake", scene));
+    if (needs_bake) bake::resolve_settings(*loaded.scene, bake_settings);
+
     vk::Context context(tools::context_options(device));
+    std::optional<bake::BakeOutputs> baked;
+    std::string bake_path;
+    bool bake_hit = false;
+    if (needs_bake) {
+      const bake::BakeCache cache(bake_cache);
+      bake_settings.use_device = context.device_info().type != VK_PHYSICAL_DEVICE_TYPE_CPU;
+      bake_path = cache.path_for(*loaded.scene, bake_settings);
+      baked = bake::load_or_bake(cache, *loaded.scene, &context, bake_settings, {}, &bake_hit);
+    }
     FrameRenderer renderer(context);
     renderer.set_environment(loaded.environment);
     if (loaded.scene) renderer.set_scene(*loaded.scene);
@@ -83,6 +121,10 @@ int main(int argc, char** argv) {
       meta.push_back(ImageAttribute::real("render:passMs:" + t.name, t.gpu_ms));
       meta.push_back(ImageAttribute::real("render:passCpuMs:" + t.name, t.cpu_ms));
     }
+    if (baked) {
+      meta.push_back(ImageAttribute::string("sgbounce:bake", bake_path));
+      meta.push_back(ImageAttribute::integer("sgbounce:bakeFromCache", bake_hit ? 1 : 0));
+    }
     if (const BvhStats* bvh = renderer.bvh_stats()) {
       meta.push_back(ImageAttribute::integer("sgbounce:bvhNodes", bvh->node_count));
       meta.push_back(ImageAttribute::integer("sgbounce:bvhDepth", bvh->max_depth));
@@ -108,6 +150,10 @@ int main(int argc, char** argv) {
                m.gltf_path.empty() ? "" : fs::path(m.gltf_path).filename().string() + " under ",
                fs::path(m.environment_path).filename().string(), context.device_info().name);
     if (frame.aovs) fmt::print("  layers: R G B A and the G-buffer AOVs {}\n", fmt::join(aov_channel_names(), " "));
+    if (baked)
+      fmt::print("  bake: {} {} (N_D {}, explained variance {:.4f}){}\n", bake_hit ? "read" : "baked and stored",
+                 bake_path, baked->terms, baked->explained_variance,
+                 bake_hit ? "" : fmt::format(" in {:.1f} s", baked->times.total_ms * 1e-3));
     if (loaded.scene)
       fmt::print("  note: surfaces have no shading yet (radiance 0 where geometry is hit); see the albedo and N layers\n");
     for (const graph::PassTiming& t : frame.report.passes)

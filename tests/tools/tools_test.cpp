@@ -709,6 +709,37 @@ TEST(BakeTool, ShardsMergeWithoutTracing) {
   EXPECT_TRUE(contains(merged.output, "(0 rays")) << merged.output;
 }
 
+// render --bake on bakes into the cache that `bake` reads, and reads it the next time.
+TEST(BakeTool, RenderBakesIntoTheSharedCacheWhenItLacksTheBake) {
+  const std::string dir = bake_dir("render");
+  const std::string out = dir + "/bunny.exr";
+  const std::string render = kRender + " --scene " + std::string(SGB_SCENES_DIR) +
+                             "/bunny.json --width 32 --height 24 --bake on --bake-resolution 4 --bake-terms 4 --bake-cache " +
+                             dir + "/cache --out " + out;
+  ToolRun first = run(render);
+  ASSERT_EQ(first.exit_code, 0) << first.output;
+  EXPECT_TRUE(contains(first.output, "bake: baked and stored " + dir + "/cache/")) << first.output;
+  ToolRun second = run(render);
+  ASSERT_EQ(second.exit_code, 0) << second.output;
+  EXPECT_TRUE(contains(second.output, "bake: read " + dir + "/cache/")) << second.output;
+  bool recorded = false;
+  for (const ImageAttribute& a : read_exr(out).metadata)
+    if (a.name == "sgbounce:bake") recorded = contains(a.s, dir + "/cache/");
+  EXPECT_TRUE(recorded) << "the EXR names the bake it used";
+  ToolRun tool = run(kBake + " --scene " + std::string(SGB_SCENES_DIR) + "/bunny.json --resolution 4 --terms 4 --device embree --cache " +
+                     dir + "/cache");
+  ASSERT_EQ(tool.exit_code, 0) << tool.output;
+  EXPECT_TRUE(contains(tool.output, "from the cache")) << tool.output;
+  // Bad bake settings stop the render before it writes anything.
+  fs::remove(out);
+  ToolRun bad = run(kRender + " --scene " + std::string(SGB_SCENES_DIR) +
+                    "/bunny.json --width 32 --height 24 --bake on --bake-resolution 4 --bake-terms 17 --bake-cache " + dir +
+                    "/cache --out " + out);
+  EXPECT_EQ(bad.exit_code, 2) << bad.output;
+  EXPECT_TRUE(contains(bad.output, "terms 17")) << bad.output;
+  EXPECT_FALSE(fs::exists(out));
+}
+
 TEST(BakeTool, MaxErrorChoosesTheTerms) {
   const std::string dir = bake_dir("max_error");
   ToolRun r = run(kBake + " --scene " + std::string(SGB_SCENES_DIR) + "/bunny.json --resolution 4 --max-error 0.5 --device embree --cache " +
