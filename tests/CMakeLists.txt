@@ -81,7 +81,7 @@ target_link_libraries(gpu_reference_agreement_test PRIVATE sgb_reference)
 
 # The bake service (issue 5).
 sgb_add_test(bake_file_test unit bake/bake_file_test.cpp)
-target_link_libraries(bake_file_test PRIVATE sgb_bake)
+target_link_libraries(bake_file_test PRIVATE sgb_bake_file)
 sgb_add_test(cpu_bake_test unit bake/cpu_bake_test.cpp)
 target_link_libraries(cpu_bake_test PRIVATE sgb_bake)
 sgb_add_test(hemisphere_test unit bake/hemisphere_test.cpp)
