@@ -85,7 +85,7 @@ const char* const kSectionVisibilityTotalVariance = "vis-total-variance";
 const char* const kSectionStatistics = "statistics";
 const char* const kSectionShardMaps = "maps";
 const char* const kSectionShardVisibility = "visibility";
-constexpr uint32_t kStatisticsFields = 5;
+constexpr uint32_t kStatisticsFields = 7;
 
 }  // namespace
 
@@ -359,9 +359,15 @@ BakeStatistics measure_statistics(const Scene& scene, const BakeSettings& st, co
     double sum = 0.0;
     for (double x : rel) sum += x;
     stats.mean_relative_error = sum / double(rel.size());
-    const size_t k = size_t(0.99 * double(rel.size() - 1));
-    std::nth_element(rel.begin(), rel.begin() + k, rel.end());
-    stats.p99_relative_error = rel[k];
+    const auto quantile = [&](double q) {
+      const size_t k = size_t(q * double(rel.size() - 1));
+      std::nth_element(rel.begin(), rel.begin() + k, rel.end());
+      return rel[k];
+    };
+    stats.p99_relative_error = quantile(0.99);
+    stats.median_relative_error = quantile(0.5);
+    stats.within_10_percent = double(std::count_if(rel.begin(), rel.end(), [](double x) { return x <= 0.1; })) /
+                              double(rel.size());
   }
   stats.class_flips = n ? double(flips) / (double(n) * T) : 0.0;
   stats.visibility_sign_flips = n && vis.texels ? double(vis_flips) / (double(n) * vis.texels) : 0.0;
@@ -602,8 +608,9 @@ std::vector<BakeSection> bake_sections(const BakeOutputs& o, bool f16) {
   const VisibilityBake& v = o.visibility;
   const float vtotal = float(v.total_variance);
   const BakeStatistics& s = o.statistics;
-  const float stats[kStatisticsFields] = {float(s.sampled_vertices), float(s.mean_relative_error),
-                                          float(s.p99_relative_error), float(s.class_flips),
+  const float stats[kStatisticsFields] = {float(s.sampled_vertices),     float(s.mean_relative_error),
+                                          float(s.median_relative_error), float(s.p99_relative_error),
+                                          float(s.within_10_percent),     float(s.class_flips),
                                           float(s.visibility_sign_flips)};
   return {make_float_section(kSectionMean, storage, o.mean, 1, o.texels),
           make_float_section(kSectionEigenvectors, storage, o.eigenvectors, o.terms, o.texels),
@@ -692,7 +699,7 @@ BakeOutputs read_bake(const std::string& path, const Scene& scene, const BakeSet
   for (float e : v.eigenvalues) vexplained += e;
   v.explained_variance = v.total_variance > 0.0 ? std::min(1.0, vexplained / v.total_variance) : 1.0;
   const std::vector<float> stats = section_floats(file.section(kSectionStatistics));
-  o.statistics = {uint32_t(stats[0]), stats[1], stats[2], stats[3], stats[4]};
+  o.statistics = {uint32_t(stats[0]), stats[1], stats[2], stats[3], stats[4], stats[5], stats[6]};
   double explained = 0.0;
   for (float e : o.eigenvalues) explained += e;
   o.explained_variance = o.total_variance > 0.0 ? std::min(1.0, explained / o.total_variance) : 1.0;

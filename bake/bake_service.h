@@ -17,8 +17,9 @@
 //      most max_residual (all `terms` if none reaches it); the outputs keep the first N_D.
 //   5. Visibility: PCA of the SSDF maps (visibility_terms components) and their coefficients.
 //   6. Statistics: the reconstruction error of the distances on a sample of vertices (at most
-//      kStatisticsVertices, evenly spaced): mean and 99th-percentile relative distance error
-//      over texels that hit, and the share of texels whose hit/miss class flips; for the
+//      kStatisticsVertices, evenly spaced): mean, median and 99th-percentile relative distance
+//      error over texels that hit, the share within 10%, and the share of texels whose hit/miss
+//      class flips; for the
 //      visibility, the share of texels whose sign (visible / occluded) flips.
 //
 // The bake file (bake/bake_file.h) holds the sections
@@ -32,8 +33,9 @@
 //   "vis-eigenvalues"            1 x N_V   float32
 //   "vis-coefficients"           V x N_V   float32 (or float16)
 //   "vis-total-variance"         1 x 1     float32
-//   "statistics"                 1 x 5     float32: sampled vertices, mean and p99 relative distance
-//                                          error, distance class flips, visibility sign flips
+//   "statistics"                 1 x 7     float32: sampled vertices, mean, median and p99 relative
+//                                          distance error, share within 10%, distance class flips,
+//                                          visibility sign flips
 // with T = R^2 texels (row j, column i of a map at j * R + i), T_v = R_v^2 and V the scene's
 // vertices; a map is reconstructed as mean + sum_j coefficients[v][j] eigenvectors[j].
 //
@@ -149,7 +151,9 @@ struct VisibilityBake {
 struct BakeStatistics {
   uint32_t sampled_vertices = 0;
   double mean_relative_error = 0.0;   // |d' - d| / max(d, 0.01 s) over texels that hit in both
+  double median_relative_error = 0.0;
   double p99_relative_error = 0.0;
+  double within_10_percent = 0.0;     // share of those texels with a relative error <= 0.1
   double class_flips = 0.0;           // share of texels: hit <-> miss
   double visibility_sign_flips = 0.0; // share of SSDF texels whose sign flips
 };

@@ -207,9 +207,10 @@ int main(int argc, char** argv) {
     fmt::print("  vertices {}, texels {}, N_D {}, explained variance {:.6f}, residual ratio {:.6f}\n", r.vertices,
                r.texels, r.terms, r.explained_variance, r.residual_ratio);
     const bake::BakeStatistics& st = r.statistics;
-    fmt::print("  reconstruction ({} sampled vertices): relative distance error mean {:.4f}, p99 {:.4f}; "
-               "hit/miss flips {:.4f}%\n",
-               st.sampled_vertices, st.mean_relative_error, st.p99_relative_error, 100.0 * st.class_flips);
+    fmt::print("  reconstruction ({} sampled vertices): relative distance error mean {:.4f}, median {:.4f}, "
+               "p99 {:.4f}, {:.2f}% within 10%; hit/miss flips {:.4f}%\n",
+               st.sampled_vertices, st.mean_relative_error, st.median_relative_error, st.p99_relative_error,
+               100.0 * st.within_10_percent, 100.0 * st.class_flips);
     fmt::print("  visibility: texels {}, N_V {}, explained variance {:.6f}, visible/occluded flips {:.4f}%\n",
                r.visibility.texels, r.visibility.terms, r.visibility.explained_variance,
                100.0 * st.visibility_sign_flips);

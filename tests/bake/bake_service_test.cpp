@@ -367,7 +367,9 @@ TEST_F(BakeServiceTest, VisibilityReconstructsTheSsdfMaps) {
   EXPECT_LT(out.statistics.visibility_sign_flips, 0.1);
   EXPECT_DOUBLE_EQ(out.statistics.visibility_sign_flips, double(wrong_sign) / (double(sampled) * vis.texels));
   EXPECT_GT(out.statistics.mean_relative_error, 0.0);
-  EXPECT_GE(out.statistics.p99_relative_error, out.statistics.mean_relative_error);
+  EXPECT_GE(out.statistics.p99_relative_error, out.statistics.median_relative_error);
+  EXPECT_GT(out.statistics.within_10_percent, 0.0);
+  EXPECT_LE(out.statistics.within_10_percent, 1.0);
   EXPECT_GT(out.statistics.class_flips, 0.0);
   EXPECT_LT(out.statistics.class_flips, 0.5);
 }
