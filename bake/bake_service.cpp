@@ -14,6 +14,7 @@
 #include <system_error>
 
 #include "bake/device_bake.h"
+#include "bake/device_visibility.h"
 #include "bake/pca.h"
 #include "bake/visibility.h"
 #include "core/error.h"
@@ -235,20 +236,38 @@ class MapTracer {
   MapTracer(const Scene& scene, vk::Context* context, const BakeSettings& st)
       : scene_(scene), context_(context), st_(st), device_(context != nullptr && st.use_device) {}
   bool device() const { return device_; }
-  // Maps of vertices [first, first + count) into out (count x T floats); returns the rays traced.
-  uint64_t trace(uint32_t first, uint32_t count, std::span<float> out) {
+  // Maps of vertices [first, first + count) into out (count x T floats) and their SSDF into
+  // ssdf (count x T_v): on the device in one graph (bake-maps, bake-visibility) when the device
+  // bakes and R_v fits its shared memory, else Embree and the host SSDF. Returns the rays traced
+  // and adds the SSDF's time to ssdf_ms.
+  uint64_t trace(uint32_t first, uint32_t count, std::span<float> out, std::span<float> ssdf, double& ssdf_ms) {
+    const uint32_t r = st_.maps.resolution, rv = st_.visibility_resolution;
     if (device_) {
       if (!baker_) {
         bvh_ = std::make_unique<Bvh>(build_bvh(scene_.positions, scene_.triangles));
         baker_ = std::make_unique<DeviceMapBaker>(*context_, scene_, *bvh_);
       }
-      return baker_->bake(st_.maps, first, count, out, st_.max_device_batch_bytes).rays;
+      const bool device_ssdf = rv <= SGB_BAKE_VISIBILITY_MAX_RESOLUTION;
+      const DeviceMapBaker::Result res =
+          baker_->bake(st_.maps, first, count, out, st_.max_device_batch_bytes, device_ssdf ? rv : 0,
+                       device_ssdf ? ssdf : std::span<float>());
+      ssdf_ms += res.visibility_gpu_ms;
+      if (!device_ssdf) host_ssdf(out, count, ssdf, ssdf_ms);
+      return res.rays;
     }
     if (!embree_) embree_ = std::make_unique<EmbreeScene>(scene_.positions, scene_.triangles);
-    return bake_maps_embree(scene_, *embree_, st_.maps, first, count, out);
+    const uint64_t rays = bake_maps_embree(scene_, *embree_, st_.maps, first, count, out);
+    host_ssdf(out, count, ssdf, ssdf_ms);
+    return rays;
   }
 
  private:
+  void host_ssdf(std::span<const float> maps, uint32_t count, std::span<float> ssdf, double& ssdf_ms) const {
+    const auto t0 = std::chrono::steady_clock::now();
+    ssdf_from_maps(maps, count, st_.maps.resolution, st_.visibility_resolution, ssdf, st_.maps.threads);
+    ssdf_ms += ms_since(t0);
+  }
+
   const Scene& scene_;
   vk::Context* context_;
   const BakeSettings& st_;
@@ -257,29 +276,6 @@ class MapTracer {
   std::unique_ptr<DeviceMapBaker> baker_;
   std::unique_ptr<EmbreeScene> embree_;
 };
-
-// TEMPORARY: brute force on the majority mask, until the fast SSDF lands.
-std::vector<float> ssdf_at_resolution(std::span<const float> map, uint32_t r, uint32_t rv) {
-  const uint32_t f = r / rv;
-  std::vector<float> mask(size_t(rv) * rv);
-  for (uint32_t j = 0; j < rv; ++j)
-    for (uint32_t i = 0; i < rv; ++i) {
-      uint32_t visible = 0;
-      for (uint32_t y = 0; y < f; ++y)
-        for (uint32_t x = 0; x < f; ++x) visible += map[size_t(j * f + y) * r + i * f + x] == 0.0f;
-      mask[size_t(j) * rv + i] = 2 * visible >= f * f ? 0.0f : 1.0f;
-    }
-  return ssdf_from_map(mask, rv);
-}
-
-// The SSDF of `count` maps (R x R each) at R_v x R_v.
-void visibility_of_batch(std::span<const float> maps, uint32_t count, uint32_t r, uint32_t rv, std::span<float> out) {
-  const size_t texels = size_t(r) * r, vtexels = size_t(rv) * rv;
-  for (uint32_t v = 0; v < count; ++v) {
-    const std::vector<float> ssdf = ssdf_at_resolution(maps.subspan(v * texels, texels), r, rv);
-    std::copy(ssdf.begin(), ssdf.end(), out.begin() + v * vtexels);
-  }
-}
 
 // Traces vertices [first, first + count) of the scene in batches into rows [row, row + count) of
 // maps16 and ssdf; `on_batch(done)` after each batch.
@@ -295,11 +291,8 @@ TraceTotals trace_rows(MapTracer& tracer, const BakeSettings& st, uint32_t first
   for (uint32_t done = 0; done < count;) {
     const uint32_t n = std::min(st.batch_vertices, count - done);
     const std::span<float> dst = std::span<float>(staging).subspan(0, size_t(n) * texels);
-    totals.rays += tracer.trace(first + done, n, dst);
-    const auto t0 = std::chrono::steady_clock::now();
-    visibility_of_batch(dst, n, st.maps.resolution, st.visibility_resolution,
-                        std::span<float>(ssdf + size_t(done) * vtexels, size_t(n) * vtexels));
-    totals.ssdf_ms += ms_since(t0);
+    totals.rays += tracer.trace(first + done, n, dst, std::span<float>(ssdf + size_t(done) * vtexels, size_t(n) * vtexels),
+                                totals.ssdf_ms);
     to_half(dst, maps16 + size_t(done) * texels);
     done += n;
     if (on_batch) on_batch(n);

@@ -6,7 +6,8 @@
 //   1. Maps: the R x R hemisphere distance maps of every vertex into one host matrix (vertices x
 //      texels, float16: 1.2 GiB at paper size instead of 2.4), in batches of vertices through
 //      DeviceMapBaker (a Vulkan context) or bake_maps_embree (no context); each batch's
-//      visibility (the SSDF, bake/visibility.h) at R_v x R_v right after it, from the float maps.
+//      visibility (the SSDF, bake/visibility.h) at R_v x R_v right after it, from the float maps:
+//      in the same graph on the device ("bake-visibility", R_v <= 64), else on the host.
 //      Vertex ranges that the cache holds as shards (below) are read instead of traced; with
 //      checkpoint_vertices, the traced vertices are stored as checkpoint shards as they are
 //      done, so a killed bake resumes where it stopped.

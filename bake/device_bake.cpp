@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <cstring>
 
+#include "bake/device_visibility.h"
+#include "bake/visibility.h"
 #include "core/error.h"
 #include "passes/copy_passes.h"
 
@@ -52,7 +54,8 @@ DeviceMapBaker::DeviceMapBaker(vk::Context& context, const Scene& scene, const B
 DeviceMapBaker::~DeviceMapBaker() = default;
 
 DeviceMapBaker::Result DeviceMapBaker::bake(const MapBakeSettings& st, uint32_t first, uint32_t count,
-                                            std::span<float> out, uint64_t max_batch_bytes) {
+                                            std::span<float> out, uint64_t max_batch_bytes,
+                                            uint32_t visibility_resolution, std::span<float> visibility_out) {
   const uint32_t r = st.resolution;
   const uint64_t row_bytes = uint64_t(r) * r * sizeof(float);
   if (r == 0) throw Error("bake: map resolution 0; expected at least 1");
@@ -66,6 +69,13 @@ DeviceMapBaker::Result DeviceMapBaker::bake(const MapBakeSettings& st, uint32_t 
     throw Error(fmt::format("bake: one {}x{} map is {} bytes, more than the batch budget of {} bytes; raise the "
                             "budget or lower the resolution",
                             r, r, row_bytes, max_batch_bytes));
+  const uint64_t vtexels = uint64_t(visibility_resolution) * visibility_resolution;
+  if (visibility_resolution > 0) {
+    check_visibility_resolution(r, visibility_resolution);
+    if (visibility_out.size() != vtexels * count)
+      throw Error(fmt::format("bake: visibility output holds {} floats, expected {} ({} vertices x {} texels)",
+                              visibility_out.size(), vtexels * count, count, vtexels));
+  }
   // Rows per batch: the byte budget, the storage-buffer range, and 65535 groups in y.
   const uint64_t range = context_.properties().limits.maxStorageBufferRange;
   const uint32_t batch =
@@ -83,10 +93,21 @@ DeviceMapBaker::Result DeviceMapBaker::bake(const MapBakeSettings& st, uint32_t 
     const passes::SceneBuffers buffers = device_scene_.import(g);
     BufferHandle maps = add_bake_maps_pass(g, buffers.bvh, buffers.vertices, params);
     BufferHandle readback = passes::add_buffer_readback_pass(g, "readback-maps", maps);
+    BufferHandle vis_readback;
+    if (visibility_resolution > 0) {
+      const BufferHandle ssdf = add_bake_visibility_pass(
+          g, maps, bake_visibility_params(params.vertex_count, r, visibility_resolution));
+      vis_readback = passes::add_buffer_readback_pass(g, "readback-visibility", ssdf);
+    }
     const ExecutionReport report = executor_.execute(g);
-    for (const PassTiming& t : report.passes)
+    for (const PassTiming& t : report.passes) {
       if (t.name == "bake-maps") result.gpu_ms += t.gpu_ms;
+      if (t.name == "bake-visibility") result.visibility_gpu_ms += t.gpu_ms;
+    }
     std::memcpy(out.data() + uint64_t(done) * r * r, executor_.mapped(g, readback), params.vertex_count * row_bytes);
+    if (visibility_resolution > 0)
+      std::memcpy(visibility_out.data() + uint64_t(done) * vtexels, executor_.mapped(g, vis_readback),
+                  params.vertex_count * vtexels * sizeof(float));
     ++result.batches;
   }
   result.rays = uint64_t(count) * r * r;

@@ -25,14 +25,18 @@ class DeviceMapBaker {
   ~DeviceMapBaker();
 
   struct Result {
-    double gpu_ms = 0.0;  // the bake-maps passes alone
+    double gpu_ms = 0.0;             // the bake-maps passes alone
+    double visibility_gpu_ms = 0.0;  // the bake-visibility passes
     uint64_t rays = 0;
     uint32_t batches = 0;
   };
   // Maps of vertices [first, first + count) into `out`, as bake_maps_embree. `max_batch_bytes`
-  // bounds the device buffer of one batch.
+  // bounds the device buffer of one batch. With visibility_resolution > 0, the same graph also
+  // runs "bake-visibility" (bake/device_visibility.h) on each batch's maps and writes the SSDF
+  // maps (count x R_v^2) into visibility_out: the maps never travel to the host and back.
   Result bake(const MapBakeSettings& settings, uint32_t first, uint32_t count, std::span<float> out,
-              uint64_t max_batch_bytes = uint64_t(64) << 20);
+              uint64_t max_batch_bytes = uint64_t(64) << 20, uint32_t visibility_resolution = 0,
+              std::span<float> visibility_out = {});
 
   // Device memory this baker's allocator has held at most (BVH, vertices, batch buffers).
   vk::MemoryStats memory() const { return allocator_.stats(); }

@@ -9,5 +9,6 @@ sgb_add_shader_library(sgb_shaders
     tonemap_preview.comp
     bake_maps.comp
     pca_project.comp
-    pca_accumulate.comp)
+    pca_accumulate.comp
+    bake_visibility.comp)
 target_link_libraries(sgb_shaders PUBLIC glm::glm)

@@ -47,3 +47,7 @@ set_target_properties(sgb_bench_cube PROPERTIES OUTPUT_NAME bench_cube)
 add_executable(sgb_bake_tool bake.cpp)
 target_link_libraries(sgb_bake_tool PRIVATE sgb_tool_common sgb_bake)
 set_target_properties(sgb_bake_tool PROPERTIES OUTPUT_NAME bake)
+
+add_executable(sgb_bench_visibility bench_visibility.cpp)
+target_link_libraries(sgb_bench_visibility PRIVATE sgb_tool_common sgb_bake)
+set_target_properties(sgb_bench_visibility PROPERTIES OUTPUT_NAME bench_visibility)

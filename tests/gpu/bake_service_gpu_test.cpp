@@ -42,6 +42,23 @@ TEST_F(BakeServiceGpuTest, DeviceBakeMatchesTheEmbreeBakeAndSharesTheCache) {
   EXPECT_EQ(std::memcmp(&device.parameters, &cpu.parameters, sizeof(device.parameters)), 0)
       << "the same parameters: the bake's origin is not part of the key";
 
+  // The visibility: the device's SSDF (bake-visibility chained after bake-maps) against the host's
+  // SSDF of the Embree maps; they differ only where a map texel's hit/miss class differs.
+  bake::BakeSettings shard = st;
+  shard.maps.resolution = 32;
+  shard.vertex_begin = 0;
+  shard.vertex_end = 256;
+  shard.use_device = true;
+  const bake::MapShard dev = bake::run_shard(scene, context.get(), shard);
+  EXPECT_TRUE(dev.device_bake);
+  shard.use_device = false;
+  const bake::MapShard host = bake::run_shard(scene, context.get(), shard);
+  ASSERT_EQ(dev.visibility.size(), host.visibility.size());
+  ASSERT_EQ(dev.visibility.size(), 256u * 32u * 32u);
+  size_t differ = 0;
+  for (size_t i = 0; i < dev.visibility.size(); ++i) differ += std::abs(dev.visibility[i] - host.visibility[i]) > 1e-5f;
+  EXPECT_LE(differ, dev.visibility.size() / 1000) << differ << " SSDF texels differ by more than 1e-5 rad";
+
   const fs::path dir = fs::temp_directory_path() / fmt::format("sgb-bake-service-gpu-test-{}", ::getpid());
   fs::remove_all(dir);
   const bake::BakeCache cache(dir.string());
