@@ -346,22 +346,15 @@ std::vector<double> mean_pass(const RowSource& source, uint32_t threads, uint64_
         for (uint32_t j = j0; j < j1; ++j) sum[j] += double(x[r * m + j]);
     });
   });
-  if (!std::all_of(sum.begin(), sum.end(), [](double s) { return std::isfinite(s); })) {
-    visit_all(source, batch_rows, [&](const RowBatch& batch) {
-      for (uint64_t r = 0; r < batch.row_count; ++r)
-        for (uint32_t j = 0; j < m; ++j)
-          if (!std::isfinite(batch.values[r * m + j]))
-            throw InputError(fmt::format("PCA of {}: row {} column {} is {}; every value must be finite (store a "
-                                         "miss as a bounded value, METHOD.md 3.3)",
-                                         source.name(), batch.first_row + r, j, batch.values[r * m + j]));
-    });
-  }
+  if (!std::all_of(sum.begin(), sum.end(), [](double s) { return std::isfinite(s); }))
+    throw_if_not_finite(source, batch_rows);
   for (double& s : sum) s /= double(n);
   return sum;
 }
 
-// Fills the ratios, clamps the eigenvalues and applies the sign convention.
-void finish(PcaResult& result) {
+}  // namespace
+
+void finish_pca_result(PcaResult& result) {
   for (double& e : result.eigenvalues) e = std::max(0.0, e);
   canonical_signs(result.eigenvectors, result.components, result.columns);
   result.explained_ratio.assign(result.components, 0.0);
@@ -374,13 +367,27 @@ void finish(PcaResult& result) {
   }
 }
 
-std::optional<double> relative_gap(const std::vector<double>& values, uint32_t k) {
+std::optional<double> pca_boundary_gap(std::span<const double> values, uint32_t k) {
   if (values.size() <= k) return std::nullopt;
   const double top = values[k - 1];
   return top > 0.0 ? std::optional<double>((top - std::max(0.0, values[k])) / top) : std::optional<double>(0.0);
 }
 
-}  // namespace
+void throw_if_not_finite(const RowSource& source, uint64_t batch_rows) {
+  const uint32_t m = source.columns();
+  visit_all(source, batch_rows, [&](const RowBatch& batch) {
+    for (uint64_t r = 0; r < batch.row_count; ++r)
+      for (uint32_t j = 0; j < m; ++j)
+        if (!std::isfinite(batch.values[r * m + j]))
+          throw InputError(fmt::format("PCA of {}: row {} column {} is {}; every value must be finite (store a "
+                                       "miss as a bounded value, METHOD.md 3.3)",
+                                       source.name(), batch.first_row + r, j, batch.values[r * m + j]));
+  });
+}
+
+void visit_all_rows(const RowSource& source, uint64_t batch_rows, const RowBatchFn& f) {
+  visit_all(source, batch_rows, f);
+}
 
 // ---------------------------------------------------------------------------------------------------
 // Sources.
@@ -524,6 +531,23 @@ std::vector<float> to_float32(std::span<const double> values) {
   return std::vector<float>(values.begin(), values.end());
 }
 
+void check_pca_options(const RowSource& source, const PcaOptions& options) {
+  const uint32_t k = options.components;
+  std::vector<std::string> problems;
+  check_source(source, problems);
+  check_components(k, source.columns(), problems);
+  if (options.max_iterations == 0) problems.push_back("max_iterations is 0; at least 1 data pass is needed");
+  if (!(options.eigenvalue_tolerance >= 0.0))
+    problems.push_back(
+        fmt::format("eigenvalue_tolerance is {}; expected a number >= 0", options.eigenvalue_tolerance));
+  if (!(options.angle_tolerance_rad >= 0.0))
+    problems.push_back(fmt::format("angle_tolerance_rad is {}; expected a number >= 0", options.angle_tolerance_rad));
+  if (!(options.zero_eigenvalue_ratio >= 0.0 && options.zero_eigenvalue_ratio < 1.0))
+    problems.push_back(fmt::format("zero_eigenvalue_ratio is {}; expected [0, 1)", options.zero_eigenvalue_ratio));
+  if (options.batch_rows == 0) problems.push_back("batch_rows is 0; expected at least 1");
+  if (!problems.empty()) throw_problems(source, problems);
+}
+
 // ---------------------------------------------------------------------------------------------------
 // The block power iteration.
 
@@ -532,21 +556,7 @@ PcaResult pca_power_iteration(const RowSource& source, const PcaOptions& options
   const uint64_t n = source.rows();
   const uint32_t m = source.columns();
   const uint32_t k = options.components;
-  {
-    std::vector<std::string> problems;
-    check_source(source, problems);
-    check_components(k, m, problems);
-    if (options.max_iterations == 0) problems.push_back("max_iterations is 0; at least 1 data pass is needed");
-    if (!(options.eigenvalue_tolerance >= 0.0))
-      problems.push_back(
-          fmt::format("eigenvalue_tolerance is {}; expected a number >= 0", options.eigenvalue_tolerance));
-    if (!(options.angle_tolerance_rad >= 0.0))
-      problems.push_back(fmt::format("angle_tolerance_rad is {}; expected a number >= 0", options.angle_tolerance_rad));
-    if (!(options.zero_eigenvalue_ratio >= 0.0 && options.zero_eigenvalue_ratio < 1.0))
-      problems.push_back(fmt::format("zero_eigenvalue_ratio is {}; expected [0, 1)", options.zero_eigenvalue_ratio));
-    if (options.batch_rows == 0) problems.push_back("batch_rows is 0; expected at least 1");
-    if (!problems.empty()) throw_problems(source, problems);
-  }
+  check_pca_options(source, options);
   const uint32_t threads = resolve_threads(options.threads);
   const uint32_t b = uint32_t(std::min<uint64_t>(uint64_t(k) + options.oversampling, m));
   const double inv_n = 1.0 / double(n);
@@ -647,7 +657,7 @@ PcaResult pca_power_iteration(const RowSource& source, const PcaOptions& options
       result.stop = converged ? PcaStop::Converged : PcaStop::MaxIterations;
       result.eigenvalues.assign(theta.begin(), theta.begin() + k);
       result.eigenvectors.assign(u.begin(), u.begin() + size_t(k) * m);
-      result.boundary_gap = relative_gap(theta, k);
+      result.boundary_gap = pca_boundary_gap(theta, k);
       break;
     }
 
@@ -660,7 +670,7 @@ PcaResult pca_power_iteration(const RowSource& source, const PcaOptions& options
     log.small_ms = ms_since(small_start);
     result.history.push_back(log);
   }
-  finish(result);
+  finish_pca_result(result);
   result.total_ms = ms_since(start);
   return result;
 }
@@ -724,10 +734,10 @@ PcaResult exact_pca_dense(const RowSource& source, uint32_t components, uint32_t
   const std::vector<double> values = symmetric_eigen(c, m, vectors);
   result.eigenvalues.assign(values.begin(), values.begin() + components);
   result.eigenvectors.assign(vectors.begin(), vectors.begin() + size_t(components) * m);
-  result.boundary_gap = relative_gap(values, components);
+  result.boundary_gap = pca_boundary_gap(values, components);
   result.converged = true;
   result.stop = PcaStop::Converged;
-  finish(result);
+  finish_pca_result(result);
   result.total_ms = ms_since(start);
   return result;
 }

@@ -215,6 +215,19 @@ std::vector<double> symmetric_eigen(std::span<const double> a, uint32_t n, std::
 // stream it the replacements made in iteration it.
 double pca_start_value(uint32_t seed, uint32_t stream, uint32_t vector, uint32_t column);
 
+// Pieces of pca_power_iteration() that the device PCA (bake/device_pca.h) shares, so that both
+// check, visit and finish alike:
+// the options' checks (sgb::InputError listing every problem, naming the fields);
+void check_pca_options(const RowSource& source, const PcaOptions& options);
+// every row in batches of at most batch_rows, the RowSource contract checked (sgb::Error naming the source);
+void visit_all_rows(const RowSource& source, uint64_t batch_rows, const RowBatchFn& f);
+// sgb::InputError naming the first non-finite value's row and column (returns if there is none);
+void throw_if_not_finite(const RowSource& source, uint64_t batch_rows);
+// eigenvalues clamped to >= 0, the sign convention, explained and cumulative ratios from total_variance;
+void finish_pca_result(PcaResult& result);
+// boundary_gap from the b Ritz values (descending): none if b == k.
+std::optional<double> pca_boundary_gap(std::span<const double> ritz_values, uint32_t k);
+
 // Float copies for bake files and textures (eigenvectors, mean, coefficients).
 std::vector<float> to_float32(std::span<const double> values);
 

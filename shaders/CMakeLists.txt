@@ -10,5 +10,11 @@ sgb_add_shader_library(sgb_shaders
     bake_maps.comp
     pca_project.comp
     pca_accumulate.comp
+    pca_mean.comp
+    pca_gram.comp
+    pca_small.comp
+    pca_ritz.comp
+    pca_residual.comp
+    pca_orthonormalise.comp
     bake_visibility.comp)
 target_link_libraries(sgb_shaders PUBLIC glm::glm)

@@ -6,14 +6,24 @@
 // not divide by zero), and the share of texels whose hit/miss class flips (a miss is a value at or
 // below sgb_miss_threshold: a distance beyond the scene's diagonal). Prints a table with storage sizes next to
 // the paper's (3.0 MB eigenvectors + 7.4 MB coefficients at 128x128, N_D = 48).
+//
+// --pca host|device|both picks the PCA (bake/pca.h on the host, bake/device_pca.h on the device); for
+// each run it prints the per-iteration data-pass and small-step times, the total and the data pass's
+// GFLOP/s (4 rows columns block per pass), and with `both` the agreement (largest principal angle of
+// the top-N_D subspaces, largest relative eigenvalue difference). --synthetic ROWSxCOLS skips the
+// scene: low-rank data with a decaying spectrum plus noise, so that sizes such as 4096x16384 or
+// 39000x1024 can be timed without the paper scene's maps.
 #include <fmt/format.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <memory>
+#include <optional>
 #include <sstream>
 
 #include "bake/cpu_bake.h"
+#include "bake/device_pca.h"
 #include "bake/pca.h"
 #include "core/error.h"
 #include "shared/hemisphere.h"
@@ -31,6 +41,93 @@ std::vector<uint32_t> parse_list(const std::string& text) {
   return out;
 }
 
+// The PCA(s) --pca asks for, timed; `reference` is the host's when both ran, else the one that ran.
+struct PcaRuns {
+  std::optional<bake::PcaResult> host, device;
+  const bake::PcaResult& reference() const { return host ? *host : *device; }
+};
+
+void print_run(const char* label, const bake::PcaResult& pca) {
+  const double flops = 4.0 * double(pca.rows) * pca.columns * pca.block;
+  double pass_ms = 0.0, small_ms = 0.0;
+  fmt::print("  {} PCA, {} rows x {} columns, k {}, block {}: mean pass {:.1f} ms\n", label, pca.rows, pca.columns,
+             pca.components, pca.block, pca.mean_ms);
+  fmt::print("    {:>4} {:>11} {:>9} {:>10} {:>12} {:>10}\n", "it", "pass_ms", "GFLOP/s", "small_ms", "eig_change", "angle");
+  for (const bake::PcaIteration& h : pca.history) {
+    pass_ms += h.pass_ms;
+    small_ms += h.small_ms;
+    fmt::print("    {:>4} {:>11.1f} {:>9.2f} {:>10.1f} {:>12.3g} {:>10.3g}\n", h.iteration, h.pass_ms,
+               flops / (h.pass_ms * 1e6), h.small_ms, h.eigenvalue_change.value_or(0.0), h.angle_rad.value_or(0.0));
+  }
+  const double iterations = double(std::max<size_t>(pca.history.size(), 1));
+  fmt::print("    {} iterations ({}), total {:.1f} ms: data pass {:.1f} ms per iteration ({:.2f} GFLOP/s), small steps "
+             "{:.1f} ms per iteration\n",
+             pca.iterations, pca.converged ? "converged" : "not converged", pca.total_ms, pass_ms / iterations,
+             flops * iterations / (pass_ms * 1e6), small_ms / iterations);
+}
+
+PcaRuns run_pcas(const std::string& which, vk::Context* context, const bake::RowSource& source,
+                 const bake::PcaOptions& options) {
+  PcaRuns runs;
+  if (which != "device") {
+    runs.host = bake::pca_power_iteration(source, options);
+    print_run("host", *runs.host);
+  }
+  if (which != "host") {
+    runs.device = bake::device_pca_power_iteration(*context, source, options);
+    print_run(fmt::format("device ({})", context->device_info().name).c_str(), *runs.device);
+  }
+  if (runs.host && runs.device) {
+    const uint32_t k = options.components, m = source.columns();
+    double worst = 0.0;
+    for (uint32_t i = 0; i < k; ++i)
+      worst = std::max(worst, std::abs(runs.device->eigenvalues[i] - runs.host->eigenvalues[i]) /
+                                  std::max(runs.host->eigenvalues[i], 1e-300));
+    fmt::print("  agreement: top-{} subspace angle {:.3e} rad, largest relative eigenvalue difference {:.3e}; "
+               "device / host time {:.2f}\n",
+               k, bake::subspace_angle(runs.device->eigenvectors, k, runs.host->eigenvectors, k, m), worst,
+               runs.device->total_ms / runs.host->total_ms);
+  }
+  return runs;
+}
+
+// ROWSxCOLS.
+std::pair<uint64_t, uint32_t> parse_size(const std::string& text) {
+  const size_t x = text.find('x');
+  try {
+    if (x != std::string::npos) {
+      const uint64_t rows = std::stoull(text.substr(0, x));
+      const uint64_t cols = std::stoull(text.substr(x + 1));
+      if (rows > 0 && cols > 0 && cols <= (1u << 24)) return {rows, uint32_t(cols)};
+    }
+  } catch (const std::exception&) {
+  }
+  throw InputError(fmt::format("--synthetic {}: expected ROWSxCOLS, e.g. 4096x16384", text));
+}
+
+// Rank-64 data with eigenvalues 0.8^i plus noise, about 1 + 0.1 x, as the distance encoding gives:
+// x_r = mean + sum_i 0.8^(i/2) g_ri b_i + 0.01 n_r, with b_i pseudo-random unit-ish vectors.
+std::vector<float> synthetic_rows(uint64_t rows, uint32_t cols) {
+  constexpr uint32_t kRank = 64;
+  std::vector<float> basis(size_t(kRank) * cols);
+  for (uint32_t i = 0; i < kRank; ++i)
+    for (uint32_t j = 0; j < cols; ++j)
+      basis[size_t(i) * cols + j] = float(bake::pca_start_value(7, 1, i, j) * std::pow(0.8, 0.5 * i) /
+                                          std::sqrt(cols / 3.0));
+  std::vector<float> values(rows * cols);
+  std::vector<float> g(kRank);
+  for (uint64_t r = 0; r < rows; ++r) {
+    float* x = &values[r * cols];
+    for (uint32_t i = 0; i < kRank; ++i) g[i] = float(bake::pca_start_value(8, 2, uint32_t(r), i)) * 1.7f;
+    for (uint32_t j = 0; j < cols; ++j) x[j] = 1.0f + 0.01f * float(bake::pca_start_value(9, 3, uint32_t(r), j));
+    for (uint32_t i = 0; i < kRank; ++i) {
+      const float* b = &basis[size_t(i) * cols];
+      for (uint32_t j = 0; j < cols; ++j) x[j] += g[i] * b[j];
+    }
+  }
+  return values;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -41,6 +138,9 @@ int main(int argc, char** argv) {
   std::string encoding = "scaled-inverse";
   std::string clusters = "none";
   float scale_factor = 0.1f;
+  std::string pca_kind = "host", synthetic;
+  uint32_t max_iterations = bake::PcaOptions{}.max_iterations;
+  tools::DeviceFlags device;
   app.add_option("--scene,-s", scene_path, "scene manifest")->capture_default_str();
   app.add_option("--resolutions", resolutions_text, "map resolutions R")->capture_default_str();
   app.add_option("--terms", terms_text, "N_D values")->capture_default_str();
@@ -55,11 +155,33 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--scale", scale_factor, "s as a fraction of the scene's diagonal")->capture_default_str();
   app.add_option("--oversampling", oversampling, "extra block vectors of the power iteration")->capture_default_str();
+  app.add_option("--pca", pca_kind, "which PCA: host (bake/pca.h), device (compute shaders) or both (and their agreement)")
+      ->check(CLI::IsMember({"host", "device", "both"}))
+      ->capture_default_str();
+  app.add_option("--synthetic", synthetic,
+                 "ROWSxCOLS: time the PCA on synthetic data instead of the scene's maps (N_D = the largest --terms)");
+  app.add_option("--max-iterations", max_iterations, "data passes at most")->check(CLI::Range(1u, 1000u))->capture_default_str();
+  tools::add_device_flags(app, device);
   app.set_version_flag("--version", SGB_VERSION);
   return tools::run(app, argc, argv, [&]() -> int {
     const std::vector<uint32_t> resolutions = parse_list(resolutions_text);
     std::vector<uint32_t> terms = parse_list(terms_text);
     std::sort(terms.begin(), terms.end());
+    std::unique_ptr<vk::Context> context;
+    if (pca_kind != "host") context = std::make_unique<vk::Context>(tools::context_options(device));
+    if (!synthetic.empty()) {
+      const auto [rows, cols] = parse_size(synthetic);
+      fmt::print("bench_pca: synthetic {} rows x {} columns ({:.1f} MiB), N_D {}, oversampling {}\n", rows, cols,
+                 double(rows) * cols * 4.0 / (1 << 20), terms.back(), oversampling);
+      const std::vector<float> values = synthetic_rows(rows, cols);
+      const bake::MatrixRowSource source(rows, cols, values, "synthetic rows");
+      bake::PcaOptions options;
+      options.components = std::min(terms.back(), cols);
+      options.oversampling = oversampling;
+      options.max_iterations = max_iterations;
+      run_pcas(pca_kind, context.get(), source, options);
+      return 0;
+    }
     tools::LoadedScene loaded = tools::load_scene_and_environment(scene_path, 0, 0);
     if (!loaded.scene) throw InputError(fmt::format("{}: the manifest names no glTF scene", scene_path));
     const Scene& scene = *loaded.scene;
@@ -123,8 +245,11 @@ int main(int argc, char** argv) {
         bake::PcaOptions options;
         options.components = std::min<uint32_t>(terms.back(), uint32_t(texels));
         options.oversampling = oversampling;
-        pcas.push_back(bake::pca_power_iteration(source, options));
-        coefficients.push_back(bake::project_rows(pcas.back(), source));
+        options.max_iterations = max_iterations;
+        const PcaRuns runs = run_pcas(pca_kind, context.get(), source, options);
+        pcas.push_back(runs.reference());
+        coefficients.push_back(runs.host ? bake::project_rows(pcas.back(), source)
+                                         : bake::device_project_rows(*context, pcas.back(), source));
         pca_ms += pcas.back().total_ms;
         iterations = std::max(iterations, pcas.back().iterations);
         converged = converged && pcas.back().converged;

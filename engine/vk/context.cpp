@@ -356,6 +356,9 @@ void Context::create_device() {
   enable13.synchronization2 = VK_TRUE;
   enable13.maintenance4 = VK_TRUE;
   VkPhysicalDeviceFeatures2 enable{VK_STRUCTURE_TYPE_PHYSICAL_DEVICE_FEATURES_2, &enable13};
+  // float64 in shaders where the device has it: the device PCA's sums and small steps (bake/device_pca.h),
+  // which checks for it.
+  enable.features.shaderFloat64 = supported.features.shaderFloat64;
 
   float priority = 1.0f;
   VkDeviceQueueCreateInfo queue_info{VK_STRUCTURE_TYPE_DEVICE_QUEUE_CREATE_INFO};
