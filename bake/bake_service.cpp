@@ -14,6 +14,7 @@
 #include <system_error>
 
 #include "bake/device_bake.h"
+#include "bake/device_pca.h"
 #include "bake/device_visibility.h"
 #include "bake/pca.h"
 #include "bake/visibility.h"
@@ -188,6 +189,15 @@ BakeParameters bake_parameters(const Scene& scene, const BakeSettings& st, uint3
   return p;
 }
 
+const char* to_string(PcaPlacement placement) {
+  switch (placement) {
+    case PcaPlacement::Auto: return "auto";
+    case PcaPlacement::Host: return "host";
+    case PcaPlacement::Device: return "device";
+  }
+  return "?";
+}
+
 const char* to_string(BakeStage stage) {
   switch (stage) {
     case BakeStage::Maps: return "maps";
@@ -241,7 +251,7 @@ class MapTracer {
   // bakes and R_v fits its shared memory, else Embree and the host SSDF. Returns the rays traced
   // and adds the SSDF's time to ssdf_ms.
   uint64_t trace(uint32_t first, uint32_t count, std::span<float> out, std::span<float> ssdf, double& ssdf_ms) {
-    const uint32_t r = st_.maps.resolution, rv = st_.visibility_resolution;
+    const uint32_t rv = st_.visibility_resolution;
     if (device_) {
       if (!baker_) {
         bvh_ = std::make_unique<Bvh>(build_bvh(scene_.positions, scene_.triangles));
@@ -306,10 +316,13 @@ BakeSettings with_range(BakeSettings st, uint32_t begin, uint32_t end) {
   return st;
 }
 
-PcaOptions pca_options(const BakeSettings& st, uint32_t components) {
+PcaOptions pca_options(const BakeSettings& st, uint32_t components, bool device) {
   PcaOptions opts;
   opts.components = components;
-  opts.oversampling = st.pca_oversampling;
+  // The device's block holds at most SGB_PCA_MAX_BLOCK vectors (bake/device_pca.h).
+  const uint32_t max_block = SGB_PCA_MAX_BLOCK;
+  opts.oversampling = device ? std::min(st.pca_oversampling, max_block - std::min(components, max_block))
+                             : st.pca_oversampling;
   opts.max_iterations = st.pca_max_iterations;
   opts.seed = st.pca_seed;
   opts.threads = st.maps.threads;
@@ -450,6 +463,14 @@ BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSetting
   out.geometry_hash = geometry_hash(scene);
   out.vertices = vertices;
   out.texels = texels;
+  const bool fits_device = std::max(st.terms, st.visibility_terms) <= uint32_t(SGB_PCA_MAX_BLOCK);
+  if (st.pca == PcaPlacement::Device && (!context || !fits_device))
+    throw InputError(context ? fmt::format("bake: the device PCA holds at most {} terms, asked for {}; use the host PCA",
+                                           SGB_PCA_MAX_BLOCK, std::max(st.terms, st.visibility_terms))
+                             : std::string("bake: the device PCA needs a Vulkan device (not --device embree)"));
+  out.device_pca = st.pca == PcaPlacement::Device ||
+                   (st.pca == PcaPlacement::Auto && context && st.use_device && fits_device &&
+                    context->device_info().type != VK_PHYSICAL_DEVICE_TYPE_CPU);
 
   // 1. Maps and visibility of every vertex into host memory: from shards where the cache has
   // them, traced batch by batch elsewhere.
@@ -539,7 +560,9 @@ BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSetting
   const ProgressRowSource watched(matrix, [&](uint64_t passes) {
     if (progress) progress({BakeStage::Pca, passes, max_passes, ms_since(t0)});
   });
-  const PcaResult pca = pca_power_iteration(watched, pca_options(st, st.terms));
+  const PcaOptions options = pca_options(st, st.terms, out.device_pca);
+  const PcaResult pca =
+      out.device_pca ? device_pca_power_iteration(*context, watched, options) : pca_power_iteration(watched, options);
   out.pca_iterations = pca.iterations;
   out.pca_converged = pca.converged;
   out.times.pca_ms = ms_since(t0);
@@ -547,7 +570,8 @@ BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSetting
   // 3. Coefficients of every vertex.
   t0 = std::chrono::steady_clock::now();
   if (progress) progress({BakeStage::Coefficients, 0, 1, 0.0});
-  const std::vector<double> coefficients = project_rows(pca, matrix, st.terms, st.maps.threads);
+  const std::vector<double> coefficients = out.device_pca ? device_project_rows(*context, pca, matrix, st.terms)
+                                                          : project_rows(pca, matrix, st.terms, st.maps.threads);
   out.times.coefficients_ms = ms_since(t0);
   if (progress) progress({BakeStage::Coefficients, 1, 1, out.times.coefficients_ms});
 
@@ -570,8 +594,12 @@ BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSetting
   if (progress) progress({BakeStage::Visibility, 0, 1, 0.0});
   {
     const MatrixRowSource vis_matrix(vertices, vtexels, ssdf, "visibility (SSDF) maps");
-    const PcaResult vpca = pca_power_iteration(vis_matrix, pca_options(st, st.visibility_terms));
-    const std::vector<double> vcoeff = project_rows(vpca, vis_matrix, st.visibility_terms, st.maps.threads);
+    const PcaOptions voptions = pca_options(st, st.visibility_terms, out.device_pca);
+    const PcaResult vpca = out.device_pca ? device_pca_power_iteration(*context, vis_matrix, voptions)
+                                          : pca_power_iteration(vis_matrix, voptions);
+    const std::vector<double> vcoeff = out.device_pca
+                                           ? device_project_rows(*context, vpca, vis_matrix, st.visibility_terms)
+                                           : project_rows(vpca, vis_matrix, st.visibility_terms, st.maps.threads);
     VisibilityBake& vis = out.visibility;
     vis.resolution = st.visibility_resolution;
     vis.texels = vtexels;

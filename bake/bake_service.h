@@ -11,9 +11,10 @@
 //      Vertex ranges that the cache holds as shards (below) are read instead of traced; with
 //      checkpoint_vertices, the traced vertices are stored as checkpoint shards as they are
 //      done, so a killed bake resumes where it stopped.
-//   2. PCA: pca_power_iteration over the maps (host, double precision), `terms` components,
-//      progress after every data pass.
-//   3. Coefficients: project_rows, vertices x terms.
+//   2. PCA: block power iteration over the maps (bake/pca.h on the host or bake/device_pca.h on
+//      the device, both double precision: BakeSettings::pca), `terms` components, progress
+//      after every data pass.
+//   3. Coefficients: project_rows or device_project_rows, vertices x terms.
 //   4. N_D: `terms`, or with max_residual > 0 the smallest N_D whose residual variance ratio is at
 //      most max_residual (all `terms` if none reaches it); the outputs keep the first N_D.
 //   5. Visibility: PCA of the SSDF maps (visibility_terms components) and their coefficients.
@@ -79,6 +80,14 @@ inline constexpr uint32_t kStatisticsVertices = 1024;
 // a distance).
 uint64_t geometry_hash(const Scene& scene);
 
+// Where the PCA runs. Auto: on the device when the compute bake runs on a GPU; on the host when
+// there is no context, the device is a CPU (lavapipe, where the host's blocked double kernels are
+// 4-6x faster: NOTES.md, issue 5) or the block (terms + oversampling) exceeds the device's 64
+// vectors. Device: on the device (the oversampling is cut to fit 64 vectors; more than 64 terms
+// is an InputError). Host and device give the same result to rounding (tests/gpu).
+enum class PcaPlacement : uint32_t { Auto, Host, Device };
+const char* to_string(PcaPlacement placement);
+
 struct BakeSettings {
   MapBakeSettings maps;              // resolution, distance scale and normal offset (0: the scene's defaults)
   uint32_t terms = 48;               // N_D, or the most N_D may be with max_residual
@@ -86,6 +95,7 @@ struct BakeSettings {
   uint32_t visibility_resolution = 0;  // R_v, dividing R; 0: min(32, R)
   uint32_t visibility_terms = 0;       // N_V; 0: min(32, R_v^2)
   bool use_device = true;            // with a context: the compute bake; without one Embree is used regardless
+  PcaPlacement pca = PcaPlacement::Auto;  // where the PCAs (distances, visibility) and coefficients run
   uint32_t vertex_begin = 0;         // run_shard's range [vertex_begin, vertex_end); vertex_end 0: to the last
   uint32_t vertex_end = 0;           // vertex. run_bake always bakes every vertex and refuses a partial range
   uint32_t checkpoint_vertices = 0;  // > 0 (run_bake with a cache): store traced maps as checkpoint shards
@@ -181,6 +191,7 @@ struct BakeOutputs {
   uint32_t pca_iterations = 0;
   bool pca_converged = false;
   bool device_bake = false;           // the traced maps came from the compute bake
+  bool device_pca = false;            // the PCAs ran on the device
   bool from_cache = false;
   uint32_t shard_vertices = 0;        // vertices read from shards in the cache instead of traced
   uint32_t shards_used = 0;

@@ -2,7 +2,7 @@
 //
 //   bake --scene <manifest.json> [--resolution R] [--terms N_D | --max-error E] [--cache DIR]
 //        [--vertices A:B] [--visibility-resolution R_v] [--visibility-terms N_V] [--checkpoint N]
-//        [--device auto|gpu|cpu|embree|<name>] [--out FILE] [--f16]
+//        [--device auto|gpu|cpu|embree|<name>] [--pca auto|host|device] [--out FILE] [--f16]
 //
 // Answers from the cache when it holds the bake (the summary says "from the cache"), else bakes
 // (maps and visibility, PCA, coefficients: bake/bake_service.h), stores the bake in the cache and,
@@ -90,6 +90,11 @@ int main(int argc, char** argv) {
                  "or embree (the CPU bake, no Vulkan)")
       ->capture_default_str();
   app.add_flag("--validation", device.validation, "enable the Vulkan validation layer");
+  std::string pca = "auto";
+  app.add_option("--pca", pca,
+                 "where the PCA runs: auto (the device on a GPU, the host on a CPU device or with embree), host, device")
+      ->check(CLI::IsMember({"auto", "host", "device"}))
+      ->capture_default_str();
   app.add_option("--out,-o", out_path, "also write the bake file here");
   app.add_flag("--f16", f16, "store mean, eigenvectors and coefficients as float16");
   app.set_version_flag("--version", SGB_VERSION);
@@ -104,6 +109,9 @@ int main(int argc, char** argv) {
     settings.visibility_resolution = visibility_resolution;
     settings.visibility_terms = visibility_terms;
     settings.checkpoint_vertices = checkpoint;
+    settings.pca = pca == "host" ? bake::PcaPlacement::Host : pca == "device" ? bake::PcaPlacement::Device : bake::PcaPlacement::Auto;
+    if (settings.pca == bake::PcaPlacement::Device && device.device == "embree")
+      throw InputError("--pca device needs a Vulkan device; --device embree has none (use --device cpu or gpu)");
     settings.use_device = device.device != "embree";
     if (!vertices.empty()) parse_vertex_range(vertices, settings.vertex_begin, settings.vertex_end);
     if (!out_path.empty() && fs::is_directory(out_path))
@@ -197,8 +205,9 @@ int main(int argc, char** argv) {
       fmt::print("  {:<14} {:10.1f} ms  ({} rays, {:.2f} Mrays/s; SSDF {:.1f} ms of it; maps buffer {})\n", "maps",
                  r.times.maps_ms, r.rays, r.times.maps_ms > 0 ? double(r.rays) / (r.times.maps_ms * 1e3) : 0.0,
                  r.times.ssdf_ms, format_bytes(r.maps_peak_bytes));
-      fmt::print("  {:<14} {:10.1f} ms  ({} iterations, {})\n", "pca", r.times.pca_ms, r.pca_iterations,
-                 r.pca_converged ? "converged" : "NOT converged: stopped at the iteration limit");
+      fmt::print("  {:<14} {:10.1f} ms  ({} iterations, {}, on the {})\n", "pca", r.times.pca_ms, r.pca_iterations,
+                 r.pca_converged ? "converged" : "NOT converged: stopped at the iteration limit",
+                 r.device_pca ? "device" : "host");
       fmt::print("  {:<14} {:10.1f} ms\n", "coefficients", r.times.coefficients_ms);
       fmt::print("  {:<14} {:10.1f} ms\n", "visibility", r.times.visibility_ms);
       fmt::print("  {:<14} {:10.1f} ms\n", "statistics", r.times.statistics_ms);

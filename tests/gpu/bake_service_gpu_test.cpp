@@ -42,6 +42,31 @@ TEST_F(BakeServiceGpuTest, DeviceBakeMatchesTheEmbreeBakeAndSharesTheCache) {
   EXPECT_EQ(std::memcmp(&device.parameters, &cpu.parameters, sizeof(device.parameters)), 0)
       << "the same parameters: the bake's origin is not part of the key";
 
+  // The PCA on the device against the host's, on the same (Embree) maps: eigenvalues, the
+  // subspace (through the reconstruction) and the visibility's.
+  st.pca = bake::PcaPlacement::Device;
+  const bake::BakeOutputs dpca = bake::run_bake(scene, context.get(), st);
+  EXPECT_TRUE(dpca.device_pca);
+  EXPECT_FALSE(cpu.device_pca);
+  EXPECT_TRUE(dpca.pca_converged);
+  for (uint32_t j = 0; j < cpu.terms; ++j)
+    EXPECT_NEAR(dpca.eigenvalues[j], cpu.eigenvalues[j], 1e-4 * cpu.eigenvalues[j] + 1e-7f) << "eigenvalue " << j;
+  for (uint32_t j = 0; j < cpu.visibility.terms; ++j)
+    EXPECT_NEAR(dpca.visibility.eigenvalues[j], cpu.visibility.eigenvalues[j], 1e-4 * cpu.visibility.eigenvalues[0])
+        << "visibility eigenvalue " << j;
+  double worst = 0.0;
+  for (uint32_t v = 0; v < cpu.vertices; v += 7)
+    for (uint32_t t = 0; t < cpu.texels; ++t) {
+      double a = cpu.mean[t], b = dpca.mean[t];
+      for (uint32_t j = 0; j < cpu.terms; ++j) {
+        a += double(cpu.coefficients[v * cpu.terms + j]) * cpu.eigenvectors[j * cpu.texels + t];
+        b += double(dpca.coefficients[v * cpu.terms + j]) * dpca.eigenvectors[j * cpu.texels + t];
+      }
+      worst = std::max(worst, std::abs(a - b));
+    }
+  EXPECT_LT(worst, 1e-4) << "the two reconstructions of the same maps";
+  st.pca = bake::PcaPlacement::Auto;
+
   // The visibility: the device's SSDF (bake-visibility chained after bake-maps) against the host's
   // SSDF of the Embree maps; they differ only where a map texel's hit/miss class differs.
   bake::BakeSettings shard = st;
