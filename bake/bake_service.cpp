@@ -246,6 +246,7 @@ class MapTracer {
   MapTracer(const Scene& scene, vk::Context* context, const BakeSettings& st)
       : scene_(scene), context_(context), st_(st), device_(context != nullptr && st.use_device) {}
   bool device() const { return device_; }
+  uint64_t device_peak_bytes() const { return baker_ ? baker_->memory().peak_reserved_bytes : 0; }
   // Maps of vertices [first, first + count) into out (count x T floats) and their SSDF into
   // ssdf (count x T_v): on the device in one graph (bake-maps, bake-visibility) when the device
   // bakes and R_v fits its shared memory, else Embree and the host SSDF. Returns the rays traced
@@ -546,8 +547,13 @@ BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSetting
       }
       cursor = next;
     }
+    out.device_peak_bytes = tracer.device_peak_bytes();
   }
   staging = {};
+  vk::MemoryStats pca_memory;
+  DevicePcaSettings device_pca_settings;
+  device_pca_settings.memory = &pca_memory;
+  const auto note_pca_memory = [&] { out.device_peak_bytes = std::max(out.device_peak_bytes, pca_memory.peak_reserved_bytes); };
   out.times.maps_ms = ms_since(t0);
 
   // 2. PCA of the maps.
@@ -562,7 +568,9 @@ BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSetting
   });
   const PcaOptions options = pca_options(st, st.terms, out.device_pca);
   const PcaResult pca =
-      out.device_pca ? device_pca_power_iteration(*context, watched, options) : pca_power_iteration(watched, options);
+      out.device_pca ? device_pca_power_iteration(*context, watched, options, device_pca_settings)
+                     : pca_power_iteration(watched, options);
+  note_pca_memory();
   out.pca_iterations = pca.iterations;
   out.pca_converged = pca.converged;
   out.times.pca_ms = ms_since(t0);
@@ -570,8 +578,10 @@ BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSetting
   // 3. Coefficients of every vertex.
   t0 = std::chrono::steady_clock::now();
   if (progress) progress({BakeStage::Coefficients, 0, 1, 0.0});
-  const std::vector<double> coefficients = out.device_pca ? device_project_rows(*context, pca, matrix, st.terms)
-                                                          : project_rows(pca, matrix, st.terms, st.maps.threads);
+  const std::vector<double> coefficients = out.device_pca
+                                               ? device_project_rows(*context, pca, matrix, st.terms, device_pca_settings)
+                                               : project_rows(pca, matrix, st.terms, st.maps.threads);
+  note_pca_memory();
   out.times.coefficients_ms = ms_since(t0);
   if (progress) progress({BakeStage::Coefficients, 1, 1, out.times.coefficients_ms});
 
@@ -595,11 +605,13 @@ BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSetting
   {
     const MatrixRowSource vis_matrix(vertices, vtexels, ssdf, "visibility (SSDF) maps");
     const PcaOptions voptions = pca_options(st, st.visibility_terms, out.device_pca);
-    const PcaResult vpca = out.device_pca ? device_pca_power_iteration(*context, vis_matrix, voptions)
+    const PcaResult vpca = out.device_pca ? device_pca_power_iteration(*context, vis_matrix, voptions, device_pca_settings)
                                           : pca_power_iteration(vis_matrix, voptions);
-    const std::vector<double> vcoeff = out.device_pca
-                                           ? device_project_rows(*context, vpca, vis_matrix, st.visibility_terms)
-                                           : project_rows(vpca, vis_matrix, st.visibility_terms, st.maps.threads);
+    note_pca_memory();
+    const std::vector<double> vcoeff =
+        out.device_pca ? device_project_rows(*context, vpca, vis_matrix, st.visibility_terms, device_pca_settings)
+                       : project_rows(vpca, vis_matrix, st.visibility_terms, st.maps.threads);
+    note_pca_memory();
     VisibilityBake& vis = out.visibility;
     vis.resolution = st.visibility_resolution;
     vis.texels = vtexels;

@@ -187,6 +187,7 @@ struct BakeOutputs {
   // Run statistics (zero when loaded from the cache).
   BakeTimes times;
   uint64_t maps_peak_bytes = 0;       // the host maps matrix
+  uint64_t device_peak_bytes = 0;     // device memory reserved at most by one stage (maps or a PCA)
   uint64_t rays = 0;
   uint32_t pca_iterations = 0;
   bool pca_converged = false;

@@ -495,6 +495,7 @@ PcaResult device_pca_power_iteration(vk::Context& context, const RowSource& sour
   }
   finish_pca_result(result);
   result.total_ms = ms_since(start);
+  if (settings.memory) *settings.memory = rt.allocator.stats();
   return result;
 }
 
@@ -536,6 +537,7 @@ void device_project_rows(vk::Context& context, const PcaResult& pca, const RowSo
       for (uint32_t c = 0; c < components; ++c) coefficients[row * components + c] = zd[row * bp + c];
     f(first, rows, coefficients);
   });
+  if (settings.memory) *settings.memory = rt.allocator.stats();
 }
 
 std::vector<double> device_project_rows(vk::Context& context, const PcaResult& pca, const RowSource& source,

@@ -29,6 +29,8 @@ struct DevicePcaSettings {
   // Bytes of the device buffer that holds one batch of rows (clamped to maxStorageBufferRange). One
   // row (columns rounded up to 4 floats) over it is an sgb::Error.
   uint64_t max_batch_bytes = uint64_t(64) << 20;
+  // When set, receives the device memory the call's allocator held at most (for benchmarks).
+  vk::MemoryStats* memory = nullptr;
 };
 
 // Steps 1-3 on the device. Throws what pca_power_iteration() throws for bad options or data, an

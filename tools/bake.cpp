@@ -212,6 +212,7 @@ int main(int argc, char** argv) {
       fmt::print("  {:<14} {:10.1f} ms\n", "visibility", r.times.visibility_ms);
       fmt::print("  {:<14} {:10.1f} ms\n", "statistics", r.times.statistics_ms);
       fmt::print("  {:<14} {:10.1f} ms\n", "total", r.times.total_ms);
+      if (r.device_peak_bytes) fmt::print("  device memory: peak {} reserved by one stage\n", format_bytes(r.device_peak_bytes));
     }
     fmt::print("  vertices {}, texels {}, N_D {}, explained variance {:.6f}, residual ratio {:.6f}\n", r.vertices,
                r.texels, r.terms, r.explained_variance, r.residual_ratio);
