@@ -71,7 +71,7 @@ class Context;
 namespace sgb::bake {
 
 // Bumped whenever the service changes what a bake contains for the same settings.
-inline constexpr uint32_t kBakeServiceVersion = 2;
+inline constexpr uint32_t kBakeServiceVersion = 3;  // 3: origins moved into their faces (bake_origins)
 
 // Vertices sampled for the reconstruction statistics (step 6).
 inline constexpr uint32_t kStatisticsVertices = 1024;

@@ -21,6 +21,33 @@ float default_normal_offset(const Scene& scene) {
   return 1e-5f * glm::length(scene.bounds_max - scene.bounds_min);
 }
 
+std::vector<glm::vec3> bake_origins(const Scene& scene, float offset) {
+  const size_t n = scene.positions.size();
+  std::vector<glm::dvec3> centroid_sum(n, glm::dvec3(0.0));
+  std::vector<uint32_t> uses(n, 0);
+  for (const glm::uvec3& t : scene.triangles) {
+    const glm::dvec3 c = (glm::dvec3(scene.positions[t.x]) + glm::dvec3(scene.positions[t.y]) +
+                          glm::dvec3(scene.positions[t.z])) / 3.0;
+    for (uint32_t v : {t.x, t.y, t.z}) {
+      centroid_sum[v] += c;
+      ++uses[v];
+    }
+  }
+  std::vector<glm::vec3> origins(n);
+  for (size_t v = 0; v < n; ++v) {
+    const glm::vec3 p = scene.positions[v], nrm = scene.normals[v];
+    glm::vec3 o = p + offset * nrm;
+    if (uses[v] > 0) {
+      glm::dvec3 d = centroid_sum[v] / double(uses[v]) - glm::dvec3(p);
+      d -= glm::dot(d, glm::dvec3(nrm)) * glm::dvec3(nrm);
+      const double len = glm::length(d);
+      if (len > 0.0) o += glm::vec3(d * (std::min(double(offset), 0.25 * len) / len));
+    }
+    origins[v] = o;
+  }
+  return origins;
+}
+
 uint64_t bake_maps_embree(const Scene& scene, const EmbreeScene& embree, const MapBakeSettings& st, uint32_t first,
                           uint32_t count, std::span<float> out) {
   const uint32_t r = st.resolution;
@@ -41,6 +68,7 @@ uint64_t bake_maps_embree(const Scene& scene, const EmbreeScene& embree, const M
     for (uint32_t i = 0; i < r; ++i)
       local[size_t(j) * r + i] = gpu::sgb_hemisphere_direction(glm::vec2((i + 0.5f) / r, (j + 0.5f) / r));
 
+  const std::vector<glm::vec3> origins = bake_origins(scene, offset);
   const uint32_t threads = st.threads ? st.threads : std::max(1u, std::thread::hardware_concurrency());
   std::atomic<uint32_t> next{0};
   std::vector<std::thread> pool;
@@ -51,7 +79,7 @@ uint64_t bake_maps_embree(const Scene& scene, const EmbreeScene& embree, const M
         const uint32_t v = first + k;
         const glm::vec3 n = scene.normals[v];
         const glm::mat3 frame = gpu::sgb_vertex_frame(n);
-        const glm::vec3 origin = scene.positions[v] + offset * n;
+        const glm::vec3 origin = origins[v];
         float* row = out.data() + size_t(k) * texels;
         // Packets of 8 neighbouring texels: coherent rays from one point. rtcIntersect8 with the
         // coherent flag ran 17.7 Mrays/s against 8.1 for rtcIntersect1 (bench_bake, paper scene).

@@ -2,10 +2,11 @@
 // The CPU bake of the per-vertex distance maps with Embree (issue 5, item 7): the check for the
 // compute bake and the benchmark's baseline. For every vertex, one ray per texel of its R x R
 // equal-area hemisphere map (shaders/shared/hemisphere.h), from the vertex moved off its surface
-// along the normal, in the vertex's own frame; each texel stores the encoded distance to the
+// (bake_origins), in the vertex's own frame; each texel stores the encoded distance to the
 // nearest surface (0 for a miss).
 #include <cstdint>
 #include <span>
+#include <vector>
 
 #include "scene/embree_scene.h"
 #include "scene/scene.h"
@@ -24,6 +25,16 @@ struct MapBakeSettings {
 float default_distance_scale(const Scene& scene);
 // 1e-5 of the diagonal: far below any feature, far above float rounding at the vertex.
 float default_normal_offset(const Scene& scene);
+
+// Every vertex's ray origin: the vertex moved `normal_offset` along its normal and up to the same
+// distance along its tangent plane toward the mean centroid of the triangles that use it (at most
+// a quarter of the way). The tangential step matters where a vertex lies on another surface: a
+// vertex on the bottom edge of a box standing on a floor has a sideways normal, so the normal
+// offset alone leaves the origin on the floor's plane, and rays leaving it upward "hit" the floor
+// at t = 0 (Embree, t >= tnear) or rays going down miss it (t > 0 in the compute traversal) and
+// see the sky through the floor; moved into its own face, the origin is above the floor and both
+// bakes find the floor below and nothing above (NOTES.md, issue 5).
+std::vector<glm::vec3> bake_origins(const Scene& scene, float normal_offset);
 
 // Maps of vertices [first, first + count) into `out` (count rows of R * R floats, row-major
 // texels: row j, column i at j * R + i). Throws sgb::Error for a range outside the scene or an

@@ -49,7 +49,7 @@ DeviceMapBaker::DeviceMapBaker(vk::Context& context, const Scene& scene, const B
       allocator_(context),
       pipelines_(context),
       executor_(context, allocator_, pipelines_),
-      device_scene_(executor_, scene, bvh) {}
+      bvh_(bvh) {}
 
 DeviceMapBaker::~DeviceMapBaker() = default;
 
@@ -85,12 +85,19 @@ DeviceMapBaker::Result DeviceMapBaker::bake(const MapBakeSettings& st, uint32_t 
   params.resolution = r;
   params.tiles_per_side = (r + SGB_BAKE_MAPS_TILE - 1) / SGB_BAKE_MAPS_TILE;
   params.distance_scale = st.distance_scale > 0.0f ? st.distance_scale : default_distance_scale(scene_);
-  params.normal_offset = st.normal_offset > 0.0f ? st.normal_offset : default_normal_offset(scene_);
+  const float offset = st.normal_offset > 0.0f ? st.normal_offset : default_normal_offset(scene_);
+  // The shader's vertex buffer holds the ray origins themselves.
+  if (!origins_scene_ || origins_offset_ != offset) {
+    Scene moved = scene_;
+    moved.positions = bake_origins(scene_, offset);
+    origins_scene_ = std::make_unique<DeviceScene>(executor_, moved, bvh_);
+    origins_offset_ = offset;
+  }
   for (uint32_t done = 0; done < count; done += batch) {
     params.first_vertex = first + done;
     params.vertex_count = std::min(batch, count - done);
     Graph g;
-    const passes::SceneBuffers buffers = device_scene_.import(g);
+    const passes::SceneBuffers buffers = origins_scene_->import(g);
     BufferHandle maps = add_bake_maps_pass(g, buffers.bvh, buffers.vertices, params);
     BufferHandle readback = passes::add_buffer_readback_pass(g, "readback-maps", maps);
     BufferHandle vis_readback;

@@ -47,7 +47,11 @@ class DeviceMapBaker {
   vk::Allocator allocator_;
   vk::PipelineCache pipelines_;
   graph::GraphExecutor executor_;
-  DeviceScene device_scene_;
+  const Bvh& bvh_;
+  // The scene with every position replaced by its bake origin (bake_origins) for the offset
+  // origins_offset_: the shader's vertex buffer, built at the first bake with that offset.
+  std::unique_ptr<DeviceScene> origins_scene_;
+  float origins_offset_ = -1.0f;
 };
 
 }  // namespace sgb::bake

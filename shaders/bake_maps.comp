@@ -1,7 +1,7 @@
 #version 460
 // bake-maps: per-vertex hemisphere distance maps (issue 5, METHOD.md sections 1 and 3). Group
-// (tile, vertex): 8 x 8 texels of one vertex's map, traced from the vertex moved along its normal,
-// in the vertex frame of shared/hemisphere.h; each texel gets s / (s + d), 0 for a miss.
+// (tile, vertex): 8 x 8 texels of one vertex's map, traced from the vertex's bake origin (the
+// vertex moved off its surface: bake/cpu_bake.h), in the vertex frame of shared/hemisphere.h; each texel gets s / (s + d), 0 for a miss.
 #extension GL_GOOGLE_include_directive : require
 
 #include "shared/bake_maps.h"
@@ -31,7 +31,7 @@ void main() {
   vec3 n = v.normal.xyz;
   float r = float(params.resolution);
   vec3 d = sgb_vertex_frame(n) * sgb_hemisphere_direction(vec2((float(i) + 0.5f) / r, (float(j) + 0.5f) / r));
-  vec3 origin = v.position.xyz + params.normal_offset * n;
+  vec3 origin = v.position.xyz;  // bake_origins: already off the surface
   SgbRayQuery q = sgb_make_ray_query(origin, d, 0.0);
   float t = inside ? 1.0 / 0.0 : 0.0;
   vec2 uv;

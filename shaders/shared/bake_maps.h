@@ -2,7 +2,7 @@
 #define SGB_SHARED_BAKE_MAPS_H
 // Layout of the "bake-maps" kernel (shaders/bake_maps.comp): for each vertex of a batch, one ray
 // per texel of its R x R equal-area hemisphere map (shared/hemisphere.h), written as encoded
-// distances. A work group traces an 8 x 8 tile of one vertex's map: 64 rays from one point into
+// distances. The vertex buffer's positions are the ray origins (bake/cpu_bake.h, bake_origins). A work group traces an 8 x 8 tile of one vertex's map: 64 rays from one point into
 // neighbouring directions, the most coherent rays a bake has.
 #include "shared/bvh.h"
 #include "shared/gbuffer.h"
@@ -21,7 +21,7 @@ struct BakeMapsParams {
   uint resolution;      // R
   uint tiles_per_side;  // ceil(R / 8)
   float distance_scale;
-  float normal_offset;
+  float pad2;
   uint pad0, pad1;
 };
 SGB_GPU_END

@@ -92,6 +92,52 @@ TEST(CpuBake, OpenSkyMissesEverywhere) {
   for (float y : maps) ASSERT_EQ(y, 0.0f);
 }
 
+// A wall standing on a floor: the wall's bottom corner (0, 0, -1) has the normal -X, so moving it
+// along the normal leaves it on the floor's plane. Its rays must find the floor right below
+// (contact: encoded near 1) and nothing above it (the sky), not the floor at t = 0 everywhere.
+TEST(CpuBake, AVertexOnTheFloorSeesTheFloorBelowAndTheSkyAbove) {
+  Scene s;
+  const auto quad = [&](glm::vec3 a, glm::vec3 b, glm::vec3 c, glm::vec3 d, glm::vec3 n) {
+    const uint32_t k = uint32_t(s.positions.size());
+    for (const glm::vec3& p : {a, b, c, d}) {
+      s.positions.push_back(p);
+      s.normals.push_back(n);
+    }
+    s.triangles.push_back({k, k + 1, k + 2});
+    s.triangles.push_back({k, k + 2, k + 3});
+  };
+  quad({0, 0, -1}, {0, 1, -1}, {0, 1, 1}, {0, 0, 1}, {-1, 0, 0});          // the wall, facing -X; vertex 0
+  quad({-10, 0, -10}, {-10, 0, 10}, {1, 0, 10}, {1, 0, -10}, {0, 1, 0});   // the floor
+  s.materials = {Material{}};
+  s.triangle_materials.assign(s.triangles.size(), 0);
+  s.bounds_min = glm::vec3(-10, 0, -10);
+  s.bounds_max = glm::vec3(1, 1, 10);
+  const EmbreeScene embree(s.positions, s.triangles);
+  bake::MapBakeSettings st;
+  st.resolution = 32;
+  std::vector<float> map(32 * 32);
+  bake::bake_maps_embree(s, embree, st, 0, 1, map);
+  const glm::vec3 o = bake::bake_origins(s, bake::default_normal_offset(s))[0];
+  EXPECT_GT(o.y, 0.0f) << "the origin left the floor's plane";
+  EXPECT_LT(o.x, 0.0f) << "and the wall's";
+  const glm::mat3 frame = gpu::sgb_vertex_frame(glm::vec3(-1, 0, 0));
+  uint32_t below = 0, above = 0;
+  for (uint32_t j = 0; j < 32; ++j)
+    for (uint32_t i = 0; i < 32; ++i) {
+      const glm::vec3 d = frame * gpu::sgb_hemisphere_direction(glm::vec2((i + 0.5f) / 32, (j + 0.5f) / 32));
+      const float y = map[j * 32 + i];
+      if (d.y < -0.05f) {
+        ++below;
+        EXPECT_GT(y, 0.99f) << "texel " << i << "," << j << " goes into the floor";
+      } else if (d.y > 0.05f) {
+        ++above;
+        EXPECT_EQ(y, 0.0f) << "texel " << i << "," << j << " goes up into the sky";
+      }
+    }
+  EXPECT_GT(below, 300u);
+  EXPECT_GT(above, 300u);
+}
+
 TEST(CpuBake, BadRangesAndSizesAreErrors) {
   const Scene s = closed_box();
   const EmbreeScene embree(s.positions, s.triangles);

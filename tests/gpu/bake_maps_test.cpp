@@ -25,17 +25,25 @@ TEST_F(BakeMapsTest, MatchesTheEmbreeBakeOnThePaperScene) {
   const EmbreeScene embree(scene.positions, scene.triangles);
   bake::MapBakeSettings st;
   st.resolution = 32;
-  // Vertices spread over the whole scene (dragon, floor, box), one at a time.
-  const uint32_t count = 96;
-  const uint32_t stride = uint32_t(scene.positions.size()) / count;
+  // Vertices spread over the whole scene (dragon, floor, box), one at a time, and those that lie on
+  // the floor's plane with a sideways normal (the box's bottom edge, the dragon's feet): their ray
+  // origins need the step into their own face (bake_origins), or the two bakes disagree there.
+  std::vector<uint32_t> chosen;
+  const uint32_t spread = 96;
+  for (uint32_t k = 0; k < spread; ++k) chosen.push_back(k * (uint32_t(scene.positions.size()) / spread));
+  uint32_t on_floor = 0;
+  for (uint32_t v = 0; v < scene.positions.size() && on_floor < 24; ++v)
+    if (std::abs(scene.positions[v].y) < 1e-6f && std::abs(scene.normals[v].y) < 0.5f) chosen.push_back(v), ++on_floor;
+  ASSERT_GE(on_floor, 8u) << "the paper scene has vertices on the floor with sideways normals";
+  const uint32_t count = uint32_t(chosen.size());
   const size_t texels = 32 * 32;
   std::vector<float> gpu_maps(count * texels), cpu_maps(count * texels);
   bake::DeviceMapBaker baker(*context, scene, bvh);
   std::vector<float> one(texels);
   for (uint32_t k = 0; k < count; ++k) {
-    baker.bake(st, k * stride, 1, one);
+    baker.bake(st, chosen[k], 1, one);
     std::copy(one.begin(), one.end(), gpu_maps.begin() + k * texels);
-    bake::bake_maps_embree(scene, embree, st, k * stride, 1, std::span<float>(cpu_maps).subspan(k * texels, texels));
+    bake::bake_maps_embree(scene, embree, st, chosen[k], 1, std::span<float>(cpu_maps).subspan(k * texels, texels));
   }
   const float scale = bake::default_distance_scale(scene);
   std::vector<double> rel;

@@ -98,7 +98,9 @@ TEST_F(BakeVisibilityTest, ChainedAfterBakeMapsMatchesTheHostOnTheBunny) {
   vk::Allocator allocator(*context);
   vk::PipelineCache pipelines(*context);
   graph::GraphExecutor executor(*context, allocator, pipelines);
-  const DeviceScene device_scene(executor, scene, bvh);
+  Scene origins = scene;  // the bake-maps kernel reads its ray origins from the vertex buffer
+  origins.positions = bake::bake_origins(scene, bake::default_normal_offset(scene));
+  const DeviceScene device_scene(executor, origins, bvh);
   const uint32_t r = 128, first = 300, count = 40;
   gpu::BakeMapsParams mp{};
   mp.first_vertex = first;
@@ -106,7 +108,6 @@ TEST_F(BakeVisibilityTest, ChainedAfterBakeMapsMatchesTheHostOnTheBunny) {
   mp.resolution = r;
   mp.tiles_per_side = r / SGB_BAKE_MAPS_TILE;
   mp.distance_scale = bake::default_distance_scale(scene);
-  mp.normal_offset = bake::default_normal_offset(scene);
   // One graph per R_v: bake-maps, bake-visibility on its output, and both read back, so that the
   // host computes its SSDF from exactly the device's maps.
   for (uint32_t rv : {32u, 64u}) {
