@@ -12,63 +12,26 @@
 #include "bake/device_pca.h"
 #include "core/error.h"
 #include "gpu_test_support.h"
+#include "support/pca_data.h"
 
 namespace sgb {
 namespace {
 
+using test::all_finite;
 using test::GpuTest;
+using test::max_orthonormality_error;
 
 class DevicePcaTest : public GpuTest {};
 
 // ---------------------------------------------------------------------------------------------------
 // Data with a known spectrum: x_r = mean + sum_i sqrt(lambda_i) g_ri u_i + noise, g ~ N(0, 1).
 
-struct Data {
-  uint64_t rows = 0;
-  uint32_t columns = 0;
-  std::vector<float> values;
-  bake::MatrixRowSource source() const { return bake::MatrixRowSource(rows, columns, values, "test data"); }
-};
+using test::Data;
 
-std::vector<double> random_orthonormal(uint32_t count, uint32_t dim, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> normal;
-  std::vector<double> v(size_t(count) * dim);
-  for (double& e : v) e = normal(rng);
-  for (uint32_t i = 0; i < count; ++i) {
-    double* vi = &v[size_t(i) * dim];
-    for (int pass = 0; pass < 2; ++pass)
-      for (uint32_t p = 0; p < i; ++p) {
-        const double* vp = &v[size_t(p) * dim];
-        double h = 0.0;
-        for (uint32_t j = 0; j < dim; ++j) h += vp[j] * vi[j];
-        for (uint32_t j = 0; j < dim; ++j) vi[j] -= h * vp[j];
-      }
-    double norm = 0.0;
-    for (uint32_t j = 0; j < dim; ++j) norm += vi[j] * vi[j];
-    for (uint32_t j = 0; j < dim; ++j) vi[j] /= std::sqrt(norm);
-  }
-  return v;
-}
-
+// rows samples of m columns with variances lambda along random orthonormal directions, plus noise.
 Data sampled_data(uint64_t rows, uint32_t m, const std::vector<double>& lambda, double noise, uint64_t seed) {
-  const auto basis = random_orthonormal(uint32_t(lambda.size()), m, seed);
-  std::mt19937_64 rng(seed + 1);
-  std::normal_distribution<double> normal;
-  std::uniform_real_distribution<double> offset(1.0, 3.0);  // distances: an offset well above the spread
-  std::vector<double> mean(m);
-  for (double& e : mean) e = offset(rng);
-  Data data{rows, m, std::vector<float>(rows * m)};
-  std::vector<double> x(m);
-  for (uint64_t r = 0; r < rows; ++r) {
-    x = mean;
-    for (size_t i = 0; i < lambda.size(); ++i) {
-      const double a = std::sqrt(lambda[i]) * normal(rng);
-      for (uint32_t j = 0; j < m; ++j) x[j] += a * basis[i * m + j];
-    }
-    for (uint32_t j = 0; j < m; ++j) data.values[r * m + j] = float(x[j] + noise * normal(rng));
-  }
-  return data;
+  return test::sampled_data(rows, test::random_orthonormal(uint32_t(lambda.size()), m, seed), lambda, noise,
+                            test::random_mean(m, seed + 1), seed + 2);
 }
 
 // ---------------------------------------------------------------------------------------------------
@@ -87,26 +50,6 @@ double max_relative_eigenvalue_difference(const bake::PcaResult& a, const bake::
   for (uint32_t i = 0; i < count; ++i)
     worst = std::max(worst, std::abs(a.eigenvalues[i] - b.eigenvalues[i]) / std::max(b.eigenvalues[i], 1e-300));
   return worst;
-}
-
-double max_orthonormality_error(const bake::PcaResult& pca) {
-  const uint32_t m = pca.columns;
-  double worst = 0.0;
-  for (uint32_t i = 0; i < pca.components; ++i)
-    for (uint32_t l = 0; l < pca.components; ++l) {
-      double s = 0.0;
-      for (uint32_t j = 0; j < m; ++j) s += pca.eigenvectors[size_t(i) * m + j] * pca.eigenvectors[size_t(l) * m + j];
-      worst = std::max(worst, std::abs(s - (i == l ? 1.0 : 0.0)));
-    }
-  return worst;
-}
-
-bool all_finite(const bake::PcaResult& pca) {
-  const auto finite = [](const std::vector<double>& v) {
-    return std::all_of(v.begin(), v.end(), [](double e) { return std::isfinite(e); });
-  };
-  return finite(pca.mean) && finite(pca.eigenvectors) && finite(pca.eigenvalues) && finite(pca.explained_ratio) &&
-         finite(pca.cumulative_ratio) && std::isfinite(pca.total_variance);
 }
 
 // The sign convention: each eigenvector's entry of largest magnitude (the first such) is positive.
