@@ -87,7 +87,7 @@ const char* const kSectionVisibilityTotalVariance = "vis-total-variance";
 const char* const kSectionStatistics = "statistics";
 const char* const kSectionShardMaps = "maps";
 const char* const kSectionShardVisibility = "visibility";
-constexpr uint32_t kStatisticsFields = 7;
+constexpr uint32_t kStatisticsFields = 8;
 
 }  // namespace
 
@@ -340,26 +340,33 @@ BakeStatistics measure_statistics(const Scene& scene, const BakeSettings& st, co
   const float scale = st.maps.distance_scale;
   const float miss_below = gpu::sgb_miss_threshold(scale, glm::length(scene.bounds_max - scene.bounds_min));
   std::vector<double> rel;
-  uint64_t flips = 0, vis_flips = 0;
+  uint64_t flips = 0, vis_flips = 0, flips_by_vis = 0;
   std::vector<float> truth(T);
   const VisibilityBake& vis = o.visibility;
+  const uint32_t r = st.maps.resolution, rv = vis.resolution, f = rv ? r / rv : 1;
+  std::vector<float> ssdf_rec(vis.texels);
   for (uint32_t i = 0; i < n; ++i) {
     const uint32_t v = uint32_t(uint64_t(i) * V / n);
     from_half(maps16.data() + size_t(v) * T, truth);
+    for (uint32_t t = 0; t < vis.texels; ++t) {
+      float a = vis.mean[t];
+      for (uint32_t j = 0; j < vis.terms; ++j)
+        a += vis.coefficients[size_t(v) * vis.terms + j] * vis.eigenvectors[size_t(j) * vis.texels + t];
+      ssdf_rec[t] = a;
+      const bool visible = !std::signbit(ssdf[size_t(v) * vis.texels + t]);
+      if (visible != (a > 0.0f)) ++vis_flips;
+    }
     for (uint32_t t = 0; t < T; ++t) {
+      if (rv > 0) {
+        const uint32_t coarse = (t / r / f) * rv + (t % r) / f;
+        if ((truth[t] > 0.0f) != (ssdf_rec[coarse] <= 0.0f)) ++flips_by_vis;
+      }
       float y = o.mean[t];
       for (uint32_t j = 0; j < nd; ++j) y += o.coefficients[size_t(v) * nd + j] * o.eigenvectors[size_t(j) * T + t];
       const float d = truth[t] > 0.0f ? gpu::sgb_decode_distance(truth[t], scale, 0.0f) : -1.0f;
       const float e = gpu::sgb_decode_distance(y, scale, miss_below);
       if ((d >= 0.0f) != (e >= 0.0f)) ++flips;
       if (d >= 0.0f && e >= 0.0f) rel.push_back(std::abs(double(e) - d) / std::max(double(d), 0.01 * scale));
-    }
-    for (uint32_t t = 0; t < vis.texels; ++t) {
-      float a = vis.mean[t];
-      for (uint32_t j = 0; j < vis.terms; ++j)
-        a += vis.coefficients[size_t(v) * vis.terms + j] * vis.eigenvectors[size_t(j) * vis.texels + t];
-      const bool visible = !std::signbit(ssdf[size_t(v) * vis.texels + t]);
-      if (visible != (a > 0.0f)) ++vis_flips;
     }
   }
   if (!rel.empty()) {
@@ -378,6 +385,7 @@ BakeStatistics measure_statistics(const Scene& scene, const BakeSettings& st, co
   }
   stats.class_flips = n ? double(flips) / (double(n) * T) : 0.0;
   stats.visibility_sign_flips = n && vis.texels ? double(vis_flips) / (double(n) * vis.texels) : 0.0;
+  stats.class_flips_by_visibility = n && rv ? double(flips_by_vis) / (double(n) * T) : 0.0;
   return stats;
 }
 
@@ -644,7 +652,7 @@ std::vector<BakeSection> bake_sections(const BakeOutputs& o, bool f16) {
   const float stats[kStatisticsFields] = {float(s.sampled_vertices),     float(s.mean_relative_error),
                                           float(s.median_relative_error), float(s.p99_relative_error),
                                           float(s.within_10_percent),     float(s.class_flips),
-                                          float(s.visibility_sign_flips)};
+                                          float(s.visibility_sign_flips), float(s.class_flips_by_visibility)};
   return {make_float_section(kSectionMean, storage, o.mean, 1, o.texels),
           make_float_section(kSectionEigenvectors, storage, o.eigenvectors, o.terms, o.texels),
           make_float_section(kSectionEigenvalues, ElementType::F32, o.eigenvalues, 1, o.terms),
@@ -732,7 +740,7 @@ BakeOutputs read_bake(const std::string& path, const Scene& scene, const BakeSet
   for (float e : v.eigenvalues) vexplained += e;
   v.explained_variance = v.total_variance > 0.0 ? std::min(1.0, vexplained / v.total_variance) : 1.0;
   const std::vector<float> stats = section_floats(file.section(kSectionStatistics));
-  o.statistics = {uint32_t(stats[0]), stats[1], stats[2], stats[3], stats[4], stats[5], stats[6]};
+  o.statistics = {uint32_t(stats[0]), stats[1], stats[2], stats[3], stats[4], stats[5], stats[6], stats[7]};
   double explained = 0.0;
   for (float e : o.eigenvalues) explained += e;
   o.explained_variance = o.total_variance > 0.0 ? std::min(1.0, explained / o.total_variance) : 1.0;

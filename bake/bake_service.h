@@ -35,9 +35,9 @@
 //   "vis-eigenvalues"            1 x N_V   float32
 //   "vis-coefficients"           V x N_V   float32 (or float16)
 //   "vis-total-variance"         1 x 1     float32
-//   "statistics"                 1 x 7     float32: sampled vertices, mean, median and p99 relative
+//   "statistics"                 1 x 8     float32: sampled vertices, mean, median and p99 relative
 //                                          distance error, share within 10%, distance class flips,
-//                                          visibility sign flips
+//                                          visibility sign flips, class flips by visibility
 // with T = R^2 texels (row j, column i of a map at j * R + i), T_v = R_v^2 and V the scene's
 // vertices; a map is reconstructed as mean + sum_j coefficients[v][j] eigenvectors[j].
 //
@@ -166,6 +166,8 @@ struct BakeStatistics {
   double p99_relative_error = 0.0;
   double within_10_percent = 0.0;     // share of those texels with a relative error <= 0.1
   double class_flips = 0.0;           // share of texels: hit <-> miss
+  double class_flips_by_visibility = 0.0;  // the same when hit/miss comes from the visibility's sign
+                                           // (the coarse SSDF texel over the map texel) instead
   double visibility_sign_flips = 0.0; // share of SSDF texels whose sign flips
 };
 

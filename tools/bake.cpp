@@ -221,9 +221,10 @@ int main(int argc, char** argv) {
                "p99 {:.4f}, {:.2f}% within 10%; hit/miss flips {:.4f}%\n",
                st.sampled_vertices, st.mean_relative_error, st.median_relative_error, st.p99_relative_error,
                100.0 * st.within_10_percent, 100.0 * st.class_flips);
-    fmt::print("  visibility: texels {}, N_V {}, explained variance {:.6f}, visible/occluded flips {:.4f}%\n",
+    fmt::print("  visibility: texels {}, N_V {}, explained variance {:.6f}, visible/occluded flips {:.4f}%; "
+               "hit/miss of the distance maps from its sign: {:.4f}% flips\n",
                r.visibility.texels, r.visibility.terms, r.visibility.explained_variance,
-               100.0 * st.visibility_sign_flips);
+               100.0 * st.visibility_sign_flips, 100.0 * st.class_flips_by_visibility);
     for (const bake::BakeSection& s : bake::bake_sections(r, settings.store_f16))
       fmt::print("  section {:<25} {:>6} x {:<6} {}  {}\n", s.name, s.rows, s.columns, to_string(s.type),
                  format_bytes(s.bytes.size()));

@@ -349,7 +349,7 @@ TEST_F(BakeServiceTest, VisibilityReconstructsTheSsdfMaps) {
   std::vector<bool> is_sampled(out.vertices, false);
   for (uint32_t i = 0; i < sampled; ++i) is_sampled[uint64_t(i) * out.vertices / sampled] = true;
   double residual = 0.0;
-  uint64_t wrong_sign = 0;
+  uint64_t wrong_sign = 0, wrong_class = 0;
   for (uint32_t v = 0; v < out.vertices; ++v)
     for (uint32_t t = 0; t < vis.texels; ++t) {
       float a = vis.mean[t];
@@ -358,6 +358,8 @@ TEST_F(BakeServiceTest, VisibilityReconstructsTheSsdfMaps) {
       ASSERT_LE(std::abs(truth), float(M_PI) + 1e-6f);
       residual += (double(a) - truth) * (double(a) - truth);
       if (is_sampled[v]) wrong_sign += (a > 0.0f) == std::signbit(truth);
+      // R_v = R here, so the visibility texel is the map texel; a nonzero half float is a hit.
+      if (is_sampled[v]) wrong_class += (shard.maps[size_t(v) * vis.texels + t] != 0) != (a <= 0.0f);
     }
   residual /= out.vertices;
   double kept = 0.0;
@@ -366,6 +368,9 @@ TEST_F(BakeServiceTest, VisibilityReconstructsTheSsdfMaps) {
   EXPECT_EQ(out.statistics.sampled_vertices, sampled);
   EXPECT_LT(out.statistics.visibility_sign_flips, 0.1);
   EXPECT_DOUBLE_EQ(out.statistics.visibility_sign_flips, double(wrong_sign) / (double(sampled) * vis.texels));
+  EXPECT_DOUBLE_EQ(out.statistics.class_flips_by_visibility, double(wrong_class) / (double(sampled) * vis.texels));
+  EXPECT_LT(out.statistics.class_flips_by_visibility, out.statistics.class_flips)
+      << "the visibility's sign tells hit from miss better than the distances do";
   EXPECT_GT(out.statistics.mean_relative_error, 0.0);
   EXPECT_GE(out.statistics.p99_relative_error, out.statistics.median_relative_error);
   EXPECT_GT(out.statistics.within_10_percent, 0.0);
