@@ -15,16 +15,15 @@
 // runs the PCA over everything: that is the merge. --checkpoint N stores the traced vertices as
 // checkpoint shards of N vertices, so a killed bake resumes; they are removed once the bake is stored.
 #include <fmt/format.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <charconv>
-#include <cstdio>
 #include <filesystem>
 #include <memory>
 
 #include "bake/bake_service.h"
 #include "core/error.h"
+#include "bake_progress.h"
 #include "tool_common.h"
 
 using namespace sgb;
@@ -36,12 +35,6 @@ std::string format_bytes(uint64_t b) {
   if (b < 10 * 1024) return fmt::format("{} B", b);
   if (b < 10 * 1024 * 1024) return fmt::format("{:.1f} KiB", double(b) / 1024.0);
   return fmt::format("{:.2f} MiB", double(b) / (1024.0 * 1024.0));
-}
-
-std::string format_duration(double s) {
-  if (s < 60.0) return fmt::format("{:.0f}s", s);
-  if (s < 3600.0) return fmt::format("{}m{:02}s", int(s / 60), int(s) % 60);
-  return fmt::format("{}h{:02}m", int(s / 3600), (int(s) / 60) % 60);
 }
 
 // "A:B" into [A, B); InputError naming the flag otherwise.
@@ -134,26 +127,8 @@ int main(int argc, char** argv) {
         maps_from = fmt::format("the compute bake on {}", context->device_info().name);
       }
     };
-    const bool terminal = ::isatty(STDERR_FILENO) == 1;
-    const auto progress = [&](const bake::BakeProgress& p) {
-      if (!terminal) return;
-      std::string line;
-      if (p.stage == bake::BakeStage::Maps) {
-        const double eta_s = p.done ? p.stage_ms * 1e-3 * double(p.total - p.done) / double(p.done) : 0.0;
-        line = fmt::format("maps {}/{} vertices ({:.0f}%), ETA {}", p.done, p.total,
-                           p.total ? 100.0 * double(p.done) / double(p.total) : 100.0,
-                           p.done ? format_duration(eta_s) : "?");
-      } else if (p.stage == bake::BakeStage::Pca) {
-        line = fmt::format("pca pass {} (at most {}), {}", p.done, p.total, format_duration(p.stage_ms * 1e-3));
-      } else {
-        line = to_string(p.stage);
-      }
-      std::fprintf(stderr, "\r\033[Kbake: %s", line.c_str());
-      std::fflush(stderr);
-    };
-    const auto clear_progress = [&] {
-      if (terminal) std::fprintf(stderr, "\r\033[K");
-    };
+    tools::BakeProgressLine progress_line;
+    const bake::BakeProgressFn progress = progress_line.callback();
     std::error_code ec;
 
     if (shard) {
@@ -163,7 +138,7 @@ int main(int argc, char** argv) {
       if (!hit) {
         make_context();
         result = bake::run_shard(scene, context.get(), settings, progress);
-        clear_progress();
+        progress_line.clear();
         cache.store_shard(scene, settings, *result);
       }
       const bake::MapShard& r = *result;
@@ -187,7 +162,7 @@ int main(int argc, char** argv) {
     if (!hit) {
       make_context();
       result = bake::run_bake(scene, context.get(), settings, progress, &cache);
-      clear_progress();
+      progress_line.clear();
       cache.store(scene, settings, *result);
       cache.remove_checkpoints(scene, settings);
     }

@@ -19,6 +19,7 @@
 #include "core/error.h"
 #include "image/image_io.h"
 #include "image/png_srgb8.h"
+#include "bake_progress.h"
 #include "tool_common.h"
 
 namespace fs = std::filesystem;
@@ -90,7 +91,8 @@ int main(int argc, char** argv) {
       const bake::BakeCache cache(bake_cache);
       bake_settings.use_device = context.device_info().type != VK_PHYSICAL_DEVICE_TYPE_CPU;
       bake_path = cache.path_for(*loaded.scene, bake_settings);
-      baked = bake::load_or_bake(cache, *loaded.scene, &context, bake_settings, {}, &bake_hit);
+      tools::BakeProgressLine progress_line;
+      baked = bake::load_or_bake(cache, *loaded.scene, &context, bake_settings, progress_line.callback(), &bake_hit);
     }
     FrameRenderer renderer(context);
     renderer.set_environment(loaded.environment);
