@@ -4,6 +4,9 @@
 //        [--vertices A:B] [--visibility-resolution R_v] [--visibility-terms N_V] [--checkpoint N]
 //        [--device auto|gpu|cpu|embree|<name>] [--pca auto|host|device] [--out FILE] [--f16]
 //
+// --device auto bakes with compute shaders on a GPU and with Embree when the only Vulkan device is a
+// CPU (lavapipe), where Embree is 6-7x faster; --device cpu forces the compute bake on lavapipe.
+//
 // Answers from the cache when it holds the bake (the summary says "from the cache"), else bakes
 // (maps and visibility, PCA, coefficients: bake/bake_service.h), stores the bake in the cache and,
 // with --out, writes a copy there too. Progress with an ETA on stderr when it is a terminal;
@@ -124,7 +127,16 @@ int main(int argc, char** argv) {
     const auto make_context = [&] {
       if (settings.use_device && !context) {
         context = std::make_unique<vk::Context>(tools::context_options(device));
-        maps_from = fmt::format("the compute bake on {}", context->device_info().name);
+        // auto on a machine whose only Vulkan device is a CPU (lavapipe): Embree traces the same
+        // rays 6-7x faster there (NOTES.md, issue 5); --device cpu still asks for the compute bake.
+        if (device.device == "auto" && context->device_info().type == VK_PHYSICAL_DEVICE_TYPE_CPU) {
+          settings.use_device = false;
+          maps_from = fmt::format("the Embree CPU bake (--device auto found only {}, a CPU; --device cpu "
+                                  "runs the compute bake there)",
+                                  context->device_info().name);
+        } else {
+          maps_from = fmt::format("the compute bake on {}", context->device_info().name);
+        }
       }
     };
     tools::BakeProgressLine progress_line;

@@ -740,6 +740,22 @@ TEST(BakeTool, RenderBakesIntoTheSharedCacheWhenItLacksTheBake) {
   EXPECT_FALSE(fs::exists(out));
 }
 
+// --device auto takes Embree when the only Vulkan device is a CPU and says so; --device cpu still
+// runs the compute bake there.
+TEST(BakeTool, AutoDeviceExplainsWhichBakeTracesTheMaps) {
+  const std::string dir = bake_dir("auto");
+  const std::string args = " --scene " + std::string(SGB_SCENES_DIR) + "/bunny.json --resolution 4 --terms 4 --cache " + dir;
+  ToolRun automatic = run(kBake + args + "/auto");
+  ASSERT_EQ(automatic.exit_code, 0) << automatic.output;
+  if (contains(automatic.output, "llvmpipe"))
+    EXPECT_TRUE(contains(automatic.output, "maps from the Embree CPU bake (--device auto found only llvmpipe")) << automatic.output;
+  else
+    EXPECT_TRUE(contains(automatic.output, "maps from the compute bake on")) << automatic.output;
+  ToolRun cpu = run(kBake + args + "/cpu --device cpu");
+  ASSERT_EQ(cpu.exit_code, 0) << cpu.output;
+  EXPECT_TRUE(contains(cpu.output, "maps from the compute bake on llvmpipe")) << cpu.output;
+}
+
 TEST(BakeTool, MaxErrorChoosesTheTerms) {
   const std::string dir = bake_dir("max_error");
   ToolRun r = run(kBake + " --scene " + std::string(SGB_SCENES_DIR) + "/bunny.json --resolution 4 --max-error 0.5 --device embree --cache " +
