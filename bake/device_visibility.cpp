@@ -50,7 +50,10 @@ BufferHandle add_bake_visibility_pass(Graph& g, BufferHandle maps, const gpu::Ba
           {SGB_BAKE_VISIBILITY_BINDING_MAPS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
           {SGB_BAKE_VISIBILITY_BINDING_SSDF, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
       };
-      vk::ComputePipeline& pipeline = ctx.pipeline("bake_visibility", bindings, sizeof(gpu::BakeVisibilityParams));
+      // Up to 32 x 32 texels, 4 per invocation; above, 16 (shared/bake_visibility.h).
+      const bool small = params.resolution * params.resolution <= SGB_BAKE_VISIBILITY_GROUP * SGB_BAKE_VISIBILITY_SMALL_QUERIES;
+      vk::ComputePipeline& pipeline =
+          ctx.pipeline(small ? "bake_visibility_small" : "bake_visibility", bindings, sizeof(gpu::BakeVisibilityParams));
       ctx.bind(pipeline, vk::DescriptorWriter()
                              .storage_buffer(SGB_BAKE_VISIBILITY_BINDING_MAPS, ctx.buffer(in))
                              .storage_buffer(SGB_BAKE_VISIBILITY_BINDING_SSDF, ctx.buffer(ssdf)));

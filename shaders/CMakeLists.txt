@@ -16,5 +16,6 @@ sgb_add_shader_library(sgb_shaders
     pca_ritz.comp
     pca_residual.comp
     pca_orthonormalise.comp
-    bake_visibility.comp)
+    bake_visibility.comp
+    bake_visibility_small.comp)
 target_link_libraries(sgb_shaders PUBLIC glm::glm)

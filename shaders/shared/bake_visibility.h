@@ -23,7 +23,11 @@
 #define SGB_BAKE_VISIBILITY_MAX_RESOLUTION 64
 #define SGB_BAKE_VISIBILITY_MAX_TEXELS (SGB_BAKE_VISIBILITY_MAX_RESOLUTION * SGB_BAKE_VISIBILITY_MAX_RESOLUTION)
 // Texels one invocation queries at most: MAX_TEXELS / GROUP.
+#ifndef SGB_BAKE_VISIBILITY_QUERIES
 #define SGB_BAKE_VISIBILITY_QUERIES 16
+#endif
+// bake_visibility_small.comp: R_v <= 32 fits 4 texels per invocation.
+#define SGB_BAKE_VISIBILITY_SMALL_QUERIES 4
 #define SGB_BAKE_VISIBILITY_CHUNK 512
 #define SGB_BAKE_VISIBILITY_BINDING_MAPS 0  // storage buffer of float, read: rows of R * R
 #define SGB_BAKE_VISIBILITY_BINDING_SSDF 1  // storage buffer of float, written: rows of R_v * R_v
