@@ -236,10 +236,6 @@ void from_half(const uint16_t* in, std::span<float> out) {
   for (size_t i = 0; i < out.size(); ++i) out[i] = float_from_float16(in[i]);
 }
 
-}  // namespace
-
-namespace {
-
 // Lazily builds what tracing needs (the device baker or the Embree scene) once per bake.
 class MapTracer {
  public:
@@ -266,8 +262,11 @@ class MapTracer {
       if (!device_ssdf) host_ssdf(out, count, ssdf, ssdf_ms);
       return res.rays;
     }
-    if (!embree_) embree_ = std::make_unique<EmbreeScene>(scene_.positions, scene_.triangles);
-    const uint64_t rays = bake_maps_embree(scene_, *embree_, st_.maps, first, count, out);
+    if (!embree_) {
+      embree_ = std::make_unique<EmbreeScene>(scene_.positions, scene_.triangles);
+      origins_ = bake_origins(scene_, st_.maps.normal_offset);  // resolved: never 0 here
+    }
+    const uint64_t rays = bake_maps_embree(scene_, *embree_, st_.maps, origins_, first, count, out);
     host_ssdf(out, count, ssdf, ssdf_ms);
     return rays;
   }
@@ -286,6 +285,7 @@ class MapTracer {
   std::unique_ptr<Bvh> bvh_;
   std::unique_ptr<DeviceMapBaker> baker_;
   std::unique_ptr<EmbreeScene> embree_;
+  std::vector<glm::vec3> origins_;
 };
 
 // Traces vertices [first, first + count) of the scene in batches into rows [row, row + count) of
@@ -309,6 +309,19 @@ TraceTotals trace_rows(MapTracer& tracer, const BakeSettings& st, uint32_t first
     if (on_batch) on_batch(n);
   }
   return totals;
+}
+
+// A shard of the resolved settings' range with its header filled in and no data: its parameters
+// are the bake's with N_D 0, N_V 0 and the maps hash as parameters_hash (the shard's key).
+MapShard empty_shard(const Scene& scene, const BakeSettings& st) {
+  MapShard shard;
+  shard.geometry_hash = geometry_hash(scene);
+  shard.parameters = bake_parameters(scene, st, 0);
+  shard.parameters.parameters_hash = maps_hash(st);
+  shard.parameters.visibility_terms = 0;
+  shard.texels = st.maps.resolution * st.maps.resolution;
+  shard.visibility_texels = st.visibility_resolution * st.visibility_resolution;
+  return shard;
 }
 
 BakeSettings with_range(BakeSettings st, uint32_t begin, uint32_t end) {
@@ -343,7 +356,7 @@ BakeStatistics measure_statistics(const Scene& scene, const BakeSettings& st, co
   uint64_t flips = 0, vis_flips = 0, flips_by_vis = 0;
   std::vector<float> truth(T);
   const VisibilityBake& vis = o.visibility;
-  const uint32_t r = st.maps.resolution, rv = vis.resolution, f = rv ? r / rv : 1;
+  const uint32_t r = st.maps.resolution, rv = vis.resolution, f = r / rv;  // resolve_settings: R_v divides R
   std::vector<float> ssdf_rec(vis.texels);
   for (uint32_t i = 0; i < n; ++i) {
     const uint32_t v = uint32_t(uint64_t(i) * V / n);
@@ -357,10 +370,8 @@ BakeStatistics measure_statistics(const Scene& scene, const BakeSettings& st, co
       if (visible != (a > 0.0f)) ++vis_flips;
     }
     for (uint32_t t = 0; t < T; ++t) {
-      if (rv > 0) {
-        const uint32_t coarse = (t / r / f) * rv + (t % r) / f;
-        if ((truth[t] > 0.0f) != (ssdf_rec[coarse] <= 0.0f)) ++flips_by_vis;
-      }
+      const uint32_t coarse = (t / r / f) * rv + (t % r) / f;
+      if ((truth[t] > 0.0f) != (ssdf_rec[coarse] <= 0.0f)) ++flips_by_vis;
       float y = o.mean[t];
       for (uint32_t j = 0; j < nd; ++j) y += o.coefficients[size_t(v) * nd + j] * o.eigenvectors[size_t(j) * T + t];
       const float d = truth[t] > 0.0f ? gpu::sgb_decode_distance(truth[t], scale, 0.0f) : -1.0f;
@@ -384,8 +395,8 @@ BakeStatistics measure_statistics(const Scene& scene, const BakeSettings& st, co
                               double(rel.size());
   }
   stats.class_flips = n ? double(flips) / (double(n) * T) : 0.0;
-  stats.visibility_sign_flips = n && vis.texels ? double(vis_flips) / (double(n) * vis.texels) : 0.0;
-  stats.class_flips_by_visibility = n && rv ? double(flips_by_vis) / (double(n) * T) : 0.0;
+  stats.visibility_sign_flips = n ? double(vis_flips) / (double(n) * vis.texels) : 0.0;
+  stats.class_flips_by_visibility = n ? double(flips_by_vis) / (double(n) * T) : 0.0;
   return stats;
 }
 
@@ -396,13 +407,7 @@ MapShard run_shard(const Scene& scene, vk::Context* context, const BakeSettings&
   const BakeSettings st = resolve_settings(scene, settings);
   const auto t0 = std::chrono::steady_clock::now();
   const uint32_t count = st.vertex_end - st.vertex_begin;
-  MapShard shard;
-  shard.geometry_hash = geometry_hash(scene);
-  shard.parameters = bake_parameters(scene, st, 0);
-  shard.parameters.parameters_hash = maps_hash(st);
-  shard.parameters.visibility_terms = 0;
-  shard.texels = st.maps.resolution * st.maps.resolution;
-  shard.visibility_texels = st.visibility_resolution * st.visibility_resolution;
+  MapShard shard = empty_shard(scene, st);
   shard.maps.resize(size_t(count) * shard.texels);
   shard.visibility.resize(size_t(count) * shard.visibility_texels);
   MapTracer tracer(scene, context, st);
@@ -436,20 +441,13 @@ void write_shard(const std::string& path, const MapShard& shard) {
 MapShard read_shard(const std::string& path, const Scene& scene, const BakeSettings& settings) {
   const BakeSettings st = resolve_settings(scene, settings);
   const uint32_t count = st.vertex_end - st.vertex_begin;
-  MapShard shard;
-  shard.texels = st.maps.resolution * st.maps.resolution;
-  shard.visibility_texels = st.visibility_resolution * st.visibility_resolution;
-  BakeParameters expected = bake_parameters(scene, st, 0);
-  expected.parameters_hash = maps_hash(st);
-  expected.visibility_terms = 0;
+  MapShard shard = empty_shard(scene, st);
   BakeExpectation ex;
-  ex.geometry_hash = geometry_hash(scene);
-  ex.parameters = expected;
+  ex.geometry_hash = shard.geometry_hash;
+  ex.parameters = shard.parameters;
   ex.sections = {{kSectionShardMaps, ElementType::F16, count, shard.texels, false},
                  {kSectionShardVisibility, ElementType::F32, count, shard.visibility_texels, false}};
-  BakeFile file = read_bake_file(path, ex);
-  shard.geometry_hash = file.header.geometry_hash;
-  shard.parameters = file.header.parameters;
+  BakeFile file = read_bake_file(path, ex);  // the header equals `ex`'s, checked bit for bit
   const BakeSection& maps = file.section(kSectionShardMaps);
   shard.maps.resize(maps.bytes.size() / sizeof(uint16_t));
   std::memcpy(shard.maps.data(), maps.bytes.data(), maps.bytes.size());
@@ -540,13 +538,7 @@ BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSetting
         out.times.ssdf_ms += totals.ssdf_ms;
         if (shards && st.checkpoint_vertices > 0 && n < vertices) {
           const BakeSettings range = with_range(st, b, b + n);
-          MapShard ckpt;
-          ckpt.geometry_hash = out.geometry_hash;
-          ckpt.parameters = bake_parameters(scene, range, 0);
-          ckpt.parameters.parameters_hash = maps_hash(range);
-          ckpt.parameters.visibility_terms = 0;
-          ckpt.texels = texels;
-          ckpt.visibility_texels = vtexels;
+          MapShard ckpt = empty_shard(scene, range);
           ckpt.maps.assign(maps16.begin() + size_t(b) * texels, maps16.begin() + size_t(b + n) * texels);
           ckpt.visibility.assign(ssdf.begin() + size_t(b) * vtexels, ssdf.begin() + size_t(b + n) * vtexels);
           shards->store_shard(scene, range, ckpt, true);

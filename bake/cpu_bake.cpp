@@ -50,6 +50,12 @@ std::vector<glm::vec3> bake_origins(const Scene& scene, float offset) {
 
 uint64_t bake_maps_embree(const Scene& scene, const EmbreeScene& embree, const MapBakeSettings& st, uint32_t first,
                           uint32_t count, std::span<float> out) {
+  const float offset = st.normal_offset > 0.0f ? st.normal_offset : default_normal_offset(scene);
+  return bake_maps_embree(scene, embree, st, bake_origins(scene, offset), first, count, out);
+}
+
+uint64_t bake_maps_embree(const Scene& scene, const EmbreeScene& embree, const MapBakeSettings& st,
+                          std::span<const glm::vec3> origins, uint32_t first, uint32_t count, std::span<float> out) {
   const uint32_t r = st.resolution;
   const size_t texels = size_t(r) * r;
   if (r == 0) throw Error("bake: map resolution 0; expected at least 1");
@@ -59,8 +65,10 @@ uint64_t bake_maps_embree(const Scene& scene, const EmbreeScene& embree, const M
   if (out.size() != texels * count)
     throw Error(fmt::format("bake: output holds {} floats, expected {} ({} vertices x {} texels)", out.size(),
                             texels * count, count, texels));
+  if (origins.size() != scene.positions.size())
+    throw Error(fmt::format("bake: {} ray origins for the scene's {} vertices; expected one per vertex", origins.size(),
+                            scene.positions.size()));
   const float scale = st.distance_scale > 0.0f ? st.distance_scale : default_distance_scale(scene);
-  const float offset = st.normal_offset > 0.0f ? st.normal_offset : default_normal_offset(scene);
 
   // The local directions of the texel centres are the same for every vertex.
   std::vector<glm::vec3> local(texels);
@@ -68,7 +76,6 @@ uint64_t bake_maps_embree(const Scene& scene, const EmbreeScene& embree, const M
     for (uint32_t i = 0; i < r; ++i)
       local[size_t(j) * r + i] = gpu::sgb_hemisphere_direction(glm::vec2((i + 0.5f) / r, (j + 0.5f) / r));
 
-  const std::vector<glm::vec3> origins = bake_origins(scene, offset);
   const uint32_t threads = st.threads ? st.threads : std::max(1u, std::thread::hardware_concurrency());
   std::atomic<uint32_t> next{0};
   std::vector<std::thread> pool;

@@ -41,5 +41,9 @@ std::vector<glm::vec3> bake_origins(const Scene& scene, float normal_offset);
 // output of the wrong size. Returns the number of rays traced.
 uint64_t bake_maps_embree(const Scene& scene, const EmbreeScene& embree, const MapBakeSettings& settings,
                           uint32_t first, uint32_t count, std::span<float> out);
+// The same from origins computed once by the caller (bake_origins for the settings' offset, every
+// vertex): a bake in many batches then does not recompute them per batch.
+uint64_t bake_maps_embree(const Scene& scene, const EmbreeScene& embree, const MapBakeSettings& settings,
+                          std::span<const glm::vec3> origins, uint32_t first, uint32_t count, std::span<float> out);
 
 }  // namespace sgb::bake
