@@ -9,16 +9,26 @@
 #include "shared/sg_direct.h"  // SGB_GLOSSY_ROUGHNESS
 #include "shared/sg.h"
 #include "lib/gltf_brdf.glsl"
+#include "lib/scene_texels.glsl"
 
 layout(local_size_x = SGB_INDIRECT_GROUP_X, local_size_y = SGB_INDIRECT_GROUP_Y) in;
+layout(constant_id = SGB_INDIRECT_SPEC_OCTETS) const uint kOctets = 6u;
+layout(constant_id = SGB_INDIRECT_SPEC_FLAGS) const uint kFlags = 0u;
+const bool kFallback = (kFlags & SGB_INDIRECT_FLAG_FALLBACK) != 0u;
+const bool kTraceAll = (kFlags & SGB_INDIRECT_FLAG_TRACE_ALL) != 0u;
+const bool kExact = (kFlags & SGB_INDIRECT_FLAG_EXACT) != 0u;
+const bool kGlossySampling = (kFlags & SGB_INDIRECT_FLAG_GLOSSY) != 0u && (kFlags & SGB_INDIRECT_FLAG_COSINE_ONLY) == 0u;
+const bool kUniform = (kFlags & SGB_INDIRECT_FLAG_UNIFORM) != 0u;
 
-layout(std430, binding = SGB_INDIRECT_BINDING_VERTICES) readonly buffer Vertices { SceneVertex vertices[]; };
-layout(std430, binding = SGB_INDIRECT_BINDING_TRIANGLES) readonly buffer Indices { SceneTriangle scene_triangles[]; };
-layout(std430, binding = SGB_INDIRECT_BINDING_MATERIALS) readonly buffer Materials { SceneMaterial materials[]; };
-layout(std430, binding = SGB_INDIRECT_BINDING_MEAN) readonly buffer Mean { float map_mean[]; };
+layout(binding = SGB_INDIRECT_BINDING_VERTICES) uniform samplerBuffer vertex_texels;
+layout(binding = SGB_INDIRECT_BINDING_TRIANGLES) uniform usamplerBuffer triangle_texels;
+layout(binding = SGB_INDIRECT_BINDING_MATERIALS) uniform samplerBuffer material_texels;
+layout(binding = SGB_INDIRECT_BINDING_MEAN) uniform samplerBuffer map_mean;
 // A texel's N_D values padded to a multiple of 4 (zeros), read as vec4s: a quarter of the loads.
-layout(std430, binding = SGB_INDIRECT_BINDING_BASIS) readonly buffer Basis { vec4 map_basis[]; };
-layout(std430, binding = SGB_INDIRECT_BINDING_COEFFS) readonly buffer Coeffs { float map_coeffs[]; };
+// Eight half floats per texel: a texel's N_D basis values (a vertex's N_D coefficients) padded to
+// a multiple of 8 and read as kOctets uvec4s, half the fetches of float32.
+layout(binding = SGB_INDIRECT_BINDING_BASIS) uniform usamplerBuffer map_basis;
+layout(binding = SGB_INDIRECT_BINDING_COEFFS) uniform usamplerBuffer map_coeffs;
 layout(binding = SGB_INDIRECT_BINDING_POSITION, rgba32f) uniform readonly image2D g_position;
 layout(binding = SGB_INDIRECT_BINDING_NORMAL, rgba32f) uniform readonly image2D g_normal;
 layout(binding = SGB_INDIRECT_BINDING_GEOMETRIC, rgba32f) uniform readonly image2D g_geometric;
@@ -38,15 +48,18 @@ layout(push_constant, std430) uniform Params { IndirectParams params; };
 // Object-space shading of a traced hit: the hit's albedo times its vertices' shadowed diffuse
 // irradiance, interpolated (plus its emission).
 vec3 object_space_radiance(uint hit_tri, vec2 hit_uv) {
-  SceneTriangle ht = scene_triangles[hit_tri];
-  SceneMaterial hm = materials[ht.indices.w];
+  uvec4 ht = scene_triangle(triangle_texels, hit_tri);
+  SceneMaterial hm = scene_material(material_texels, ht.w);
   float hw = 1.0 - hit_uv.x - hit_uv.y;
-  vec3 e = hw * irradiance[ht.indices.x].rgb + hit_uv.x * irradiance[ht.indices.y].rgb + hit_uv.y * irradiance[ht.indices.z].rgb;
+  vec3 e = hw * irradiance[ht.x].rgb + hit_uv.x * irradiance[ht.y].rgb + hit_uv.y * irradiance[ht.z].rgb;
   return hm.emission_metallic.rgb +
          (1.0 - clamp(hm.emission_metallic.a, 0.0, 1.0)) * hm.base_color_roughness.rgb * 0.31830989 * e * params.env_intensity;
 }
 
-vec4 coeff[SGB_INDIRECT_MAX_TERMS / 4];
+vec4 coeff[2u * kOctets];
+
+vec4 unpack_low(uvec4 h) { return vec4(unpackHalf2x16(h.x), unpackHalf2x16(h.y)); }
+vec4 unpack_high(uvec4 h) { return vec4(unpackHalf2x16(h.z), unpackHalf2x16(h.w)); }
 
 uint pcg_hash(uint v) {
   uint state = v * 747796405u + 2891336453u;
@@ -55,6 +68,13 @@ uint pcg_hash(uint v) {
 }
 float unit_float(uint h) { return float(h >> 8u) * (1.0 / 16777216.0); }
 
+// Point k of the pixel's N_s points on the unit square: the Hammersley set (k + 1/2) / N_s against
+// the radical inverse of k, shifted by the pixel's random offset modulo 1 (Cranley-Patterson
+// rotation): every point is uniform on the square, and the set stays stratified.
+vec2 square_sample(uint k, vec2 shift) {
+  vec2 u = vec2((float(k) + 0.5) / float(params.samples), float(bitfieldReverse(k)) * 2.3283064e-10) + shift;
+  return u - floor(u);
+}
 
 void main() {
   ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
@@ -71,8 +91,17 @@ void main() {
   vec3 n = imageLoad(g_normal, pixel).xyz;
   vec2 uv = imageLoad(g_bary, pixel).xy;
   float w0 = 1.0 - uv.x - uv.y;
-  SceneTriangle st = scene_triangles[tri];
-  SceneMaterial m = materials[st.indices.w];
+  uvec4 st = scene_triangle(triangle_texels, tri);
+  // The bake's hemispheres face the vertex normals; the G-buffer's normal is their normalised
+  // interpolation, turned toward the camera: turned, the pixel sees the unbaked side.
+  vec3 nv = w0 * scene_vertex_normal(vertex_texels, st.x) + uv.x * scene_vertex_normal(vertex_texels, st.y) +
+            uv.y * scene_vertex_normal(vertex_texels, st.z);
+  if (dot(nv, n) <= 0.0) {
+    imageStore(out_indirect, pixel, vec4(0.0, 0.0, 0.0, 1.0));
+    imageStore(out_combined, pixel, direct);
+    return;
+  }
+  SceneMaterial m = scene_material(material_texels, st.w);
   vec3 base = m.base_color_roughness.rgb;
   float roughness = clamp(m.base_color_roughness.a, 0.0, 1.0);
   float metallic = clamp(m.emission_metallic.a, 0.0, 1.0);
@@ -83,89 +112,94 @@ void main() {
   float n_dot_v = max(dot(n, v), 1e-4);
   // Glossy materials (as sg-direct's: roughness < SGB_GLOSSY_ROUGHNESS or any metallic) also
   // sample their specular lobe: the GGX NDF as an SG warped to the incident domain.
-  bool glossy = roughness < SGB_GLOSSY_ROUGHNESS || metallic > 0.0;
-  float p_spec = glossy && (params.flags & SGB_INDIRECT_FLAG_COSINE_ONLY) == 0u ? 0.5 : 0.0;
-  vec3 warp_axis = sg_safe_normalize(2.0 * dot(v, n) * n - v, n);
-  float warp_sharpness = sg_clamp_sharpness(2.0 / (alpha * alpha) / (4.0 * n_dot_v));
-
-  // The bake's hemispheres face the vertex normals: the fast variant's frame is the interpolated one.
-  vec3 nv = w0 * vertices[st.indices.x].normal.xyz + uv.x * vertices[st.indices.y].normal.xyz +
-            uv.y * vertices[st.indices.z].normal.xyz;
-  nv = sg_safe_normalize(nv, n);
-  if (dot(nv, n) <= 0.0) {  // seen from the back: no baked hemisphere on this side
-    imageStore(out_indirect, pixel, vec4(0.0, 0.0, 0.0, 1.0));
-    imageStore(out_combined, pixel, direct);
-    return;
+  float p_spec = 0.0;
+  vec3 warp_axis = n;
+  float warp_sharpness = 1.0;
+  if (kGlossySampling && (roughness < SGB_GLOSSY_ROUGHNESS || metallic > 0.0)) {
+    p_spec = 0.5;
+    warp_axis = sg_safe_normalize(2.0 * dot(v, n) * n - v, n);
+    warp_sharpness = sg_clamp_sharpness(2.0 / (alpha * alpha) / (4.0 * n_dot_v));
   }
-  uint terms = params.terms;
-  uint quads = (terms + 3u) / 4u;
-  uint c0 = st.indices.x * terms, c1 = st.indices.y * terms, c2 = st.indices.z * terms;
-  // Per-pixel set-up only for the variant that runs: the fast one interpolates the coefficients,
-  // the exact one needs the three vertex frames, the traced one neither.
-  bool trace_all = (params.flags & SGB_INDIRECT_FLAG_TRACE_ALL) != 0u;
-  bool fallback = (params.flags & SGB_INDIRECT_FLAG_FALLBACK) != 0u;
-  bool exact = (params.flags & SGB_INDIRECT_FLAG_EXACT) != 0u;
-  if (!trace_all && !exact)
-    for (uint j = 0u; j < quads; ++j) {
-      vec4 c = vec4(0.0);
-      for (uint e = 0u; e < 4u; ++e) {
-        uint jj = 4u * j + e;
-        if (jj < terms) c[e] = w0 * map_coeffs[c0 + jj] + uv.x * map_coeffs[c1 + jj] + uv.y * map_coeffs[c2 + jj];
-      }
-      coeff[j] = c;
+
+  // The fast variant interpolates the three vertices' coefficients once; its map frame is the
+  // interpolated vertex normal's, n. The exact variant needs the three vertex frames instead.
+  uint c0 = st.x * kOctets, c1 = st.y * kOctets, c2 = st.z * kOctets;
+  if (!kTraceAll && !kExact)
+    for (uint j = 0u; j < kOctets; ++j) {
+      uvec4 h0 = texelFetch(map_coeffs, int(c0 + j)), h1 = texelFetch(map_coeffs, int(c1 + j)),
+            h2 = texelFetch(map_coeffs, int(c2 + j));
+      coeff[2u * j] = w0 * unpack_low(h0) + uv.x * unpack_low(h1) + uv.y * unpack_low(h2);
+      coeff[2u * j + 1u] = w0 * unpack_high(h0) + uv.x * unpack_high(h1) + uv.y * unpack_high(h2);
     }
-  mat3 to_local = transpose(sgb_vertex_frame(nv));
-  uvec3 corner = st.indices.xyz;
+  mat3 shading = sgb_vertex_frame(n);
+  mat3 to_local = transpose(shading);
+  uvec3 corner = st.xyz;
   vec3 corner_w = vec3(w0, uv.x, uv.y);
   mat3 corner_frame[3];
-  if (exact && !trace_all)
-    for (int i = 0; i < 3; ++i) corner_frame[i] = transpose(sgb_vertex_frame(vertices[corner[i]].normal.xyz));
-  mat3 shading = sgb_vertex_frame(n);
+  if (kExact && !kTraceAll)
+    for (int i = 0; i < 3; ++i) corner_frame[i] = transpose(sgb_vertex_frame(scene_vertex_normal(vertex_texels, corner[i])));
 
   vec3 right = params.camera.right.xyz, up = params.camera.up.xyz, fwd = params.camera.forward.xyz;
   float right2 = dot(right, right), up2 = dot(up, up);
   uint pixel_id = uint(pixel.y) * params.width + uint(pixel.x);
+  uint ph = pcg_hash(pixel_id ^ pcg_hash(params.seed));
+  vec2 shift = vec2(unit_float(ph), unit_float(pcg_hash(ph)));
+  uint R = params.resolution;
   vec3 sum = vec3(0.0);
   uint lost = 0u, fell_back = 0u;
   for (uint k = 0u; k < params.samples; ++k) {
-    uint h = pcg_hash(pixel_id ^ pcg_hash(k * 0x9E3779B9u + params.seed));
-    float u1 = unit_float(h), u2 = unit_float(pcg_hash(h));
-    // Glossy pixels: with probability p_spec from the BRDF's SG lobe (the warped NDF, vMF
-    // sampling), else cosine-weighted around the shading normal; the sample is weighted by the
-    // mixture's pdf (one-sample balance heuristic), so both halves stay unbiased.
-    vec3 l;
-    if (p_spec > 0.0 && unit_float(pcg_hash(h ^ 0x68E31DA4u)) < p_spec) {
-      l = sg_sample_vmf(warp_axis, warp_sharpness, vec2(u1, u2));
+    vec2 sq = square_sample(k, shift);
+    // Cosine-weighted: the concentric disk lifted to the hemisphere (Malley). Its texel follows
+    // without inverse trigonometry: the equal-area map's disk point l.xy / sqrt(1 + z) has the
+    // disk point's angle, and the concentric map is radially linear, so the map coordinate is
+    // the square point pulled toward the centre by 1 / sqrt(1 + z). Uniform: the equal-area map
+    // itself, whose coordinate is the square point.
+    vec3 local;
+    vec2 map_s;
+    if (kUniform) {
+      local = sgb_hemisphere_direction(sq);
+      map_s = sq;
     } else {
-      float r = sqrt(u1), phi = 6.28318531 * u2;
-      l = shading * vec3(r * cos(phi), r * sin(phi), sqrt(max(1.0 - u1, 0.0)));
+      vec2 d = sgb_square_to_disk(sq);
+      local = vec3(d, sqrt(max(1.0 - dot(d, d), 0.0)));
+      map_s = 0.5 + (sq - 0.5) * inversesqrt(1.0 + local.z);
     }
-    if (dot(n, l) <= 0.0) continue;  // below the surface: no light reflected
+    vec3 l = shading * local;
+    // Glossy pixels: with probability p_spec from the BRDF's SG lobe (the warped NDF, vMF
+    // sampling) instead; every sample is weighted by the mixture's pdf (one-sample balance
+    // heuristic), so both halves stay unbiased.
+    if (kGlossySampling && p_spec > 0.0) {
+      uint h = pcg_hash(pixel_id ^ pcg_hash(k * 0x9E3779B9u + params.seed));
+      if (unit_float(pcg_hash(h ^ 0x68E31DA4u)) < p_spec) {
+        l = sg_sample_vmf(warp_axis, warp_sharpness, vec2(unit_float(h), unit_float(pcg_hash(h))));
+        local = to_local * l;
+        map_s = sgb_hemisphere_coordinate(local);
+      }
+    }
+    if (local.z <= 0.0) continue;  // below the surface: no light reflected, no baked distance
     vec3 origin = sgb_offset_ray_origin(x, dot(ng_tri.xyz, l) >= 0.0 ? ng_tri.xyz : -ng_tri.xyz);
     uint hit_tri = SGB_BVH_INVALID;
     vec2 hit_uv = vec2(0.0);
     float d;
-    if (trace_all) {
+    if (kTraceAll) {
       float t_max = 1.0 / 0.0;
       hit_tri = sgb_trace(sgb_make_ray_query(origin, l, 0.0), t_max, hit_uv, tri, false);
       if (hit_tri == SGB_BVH_INVALID) continue;  // escapes: that light is direct
       d = t_max;
     } else {
-      if (exact) {
+      if (kExact) {
         // Three reconstructions, each in its vertex's own frame; encoded values interpolated.
         float y = 0.0, wsum = 0.0;
         for (int i = 0; i < 3; ++i) {
           vec3 li = corner_frame[i] * l;
           if (li.z <= 0.0 || corner_w[i] <= 0.0) continue;
-          vec2 si = sgb_hemisphere_coordinate(li);
-          uvec2 ti = min(uvec2(si * float(params.resolution)), uvec2(params.resolution - 1u));
-          uint t = ti.y * params.resolution + ti.x;
-          float yi = map_mean[t];
-          uint row = t * quads, crow = corner[i] * terms;
-          for (uint j = 0u; j < quads; ++j) {
-            vec4 b = map_basis[row + j];
-            for (uint e = 0u; e < 4u; ++e)
-              if (4u * j + e < terms) yi += b[e] * map_coeffs[crow + 4u * j + e];
+          uvec2 ti = min(uvec2(sgb_hemisphere_coordinate(li) * float(R)), uvec2(R - 1u));
+          uint t = ti.y * R + ti.x;
+          float yi = texelFetch(map_mean, int(t)).x;
+          uint row = t * kOctets, crow = corner[i] * kOctets;
+          for (uint j = 0u; j < kOctets; ++j) {
+            uvec4 b = texelFetch(map_basis, int(row + j)), cc = texelFetch(map_coeffs, int(crow + j));
+            yi += dot(unpack_low(b), unpack_low(cc)) + dot(unpack_high(b), unpack_high(cc));
           }
           y += corner_w[i] * yi;
           wsum += corner_w[i];
@@ -173,14 +207,14 @@ void main() {
         if (wsum <= 0.0) continue;  // outside every vertex's hemisphere
         d = sgb_decode_distance(y / wsum, params.distance_scale, params.miss_below);
       } else {
-        vec3 local = to_local * l;
-        if (local.z <= 0.0) continue;  // outside the baked hemisphere
-        vec2 s = sgb_hemisphere_coordinate(local);
-        uvec2 texel = min(uvec2(s * float(params.resolution)), uvec2(params.resolution - 1u));
-        uint t = texel.y * params.resolution + texel.x;
-        float y = map_mean[t];
-        uint row = t * quads;
-        for (uint j = 0u; j < quads; ++j) y += dot(map_basis[row + j], coeff[j]);
+        uvec2 texel = min(uvec2(map_s * float(R)), uvec2(R - 1u));
+        uint t = texel.y * R + texel.x;
+        float y = texelFetch(map_mean, int(t)).x;
+        uint row = t * kOctets;
+        for (uint j = 0u; j < kOctets; ++j) {
+          uvec4 b = texelFetch(map_basis, int(row + j));
+          y += dot(unpack_low(b), coeff[2u * j]) + dot(unpack_high(b), coeff[2u * j + 1u]);
+        }
         d = sgb_decode_distance(y, params.distance_scale, params.miss_below);
       }
       if (d < 0.0) continue;  // escapes: that light is direct
@@ -206,7 +240,7 @@ void main() {
         }
       }
     }
-    if (!found && fallback) {
+    if (kFallback && !found) {
       if (hit_tri == SGB_BVH_INVALID) {
         float t_max = 1.0 / 0.0;
         hit_tri = sgb_trace(sgb_make_ray_query(origin, l, 0.0), t_max, hit_uv, tri, false);
@@ -216,25 +250,28 @@ void main() {
       radiance = object_space_radiance(hit_tri, hit_uv);
       found = true;
     }
-    if (found) {
-      vec3 hv = sg_safe_normalize(v + l, n);
-      float n_dot_l = max(dot(n, l), 0.0);
-      float n_dot_h = clamp(dot(n, hv), 0.0, 1.0);
-      vec3 fresnel = schlick(f0, clamp(dot(v, hv), 0.0, 1.0));
-      vec3 f = (vec3(1.0) - schlick(vec3(0.04), clamp(dot(v, hv), 0.0, 1.0))) * diffuse_albedo +
-               fresnel * (ggx_ndf(n_dot_h, alpha) * smith_visibility(n_dot_l, n_dot_v, alpha));
-      if (p_spec > 0.0) {
-        float pdf = p_spec * sg_vmf_pdf(l, warp_axis, warp_sharpness) + (1.0 - p_spec) * n_dot_l * 0.31830989;
-        sum += radiance * f * (pdf > 0.0 ? n_dot_l / pdf : 0.0);
-      } else {
-        sum += radiance * f * 3.14159265;  // f cos / (cos / pi)
-      }
+    if (!found) {
+      ++lost;
+      continue;
     }
-    if (!found) ++lost;
+    vec3 hv = sg_safe_normalize(v + l, n);
+    float n_dot_l = max(dot(n, l), 0.0);
+    float n_dot_h = clamp(dot(n, hv), 0.0, 1.0);
+    float v_dot_h = clamp(dot(v, hv), 0.0, 1.0);
+    vec3 f = (vec3(1.0) - schlick(vec3(0.04), v_dot_h)) * diffuse_albedo +
+             schlick(f0, v_dot_h) * (ggx_ndf(n_dot_h, alpha) * smith_visibility(n_dot_l, n_dot_v, alpha));
+    // f cos / pdf: cosine pdf cos / pi, uniform 1 / (2 pi), or the glossy mixture's.
+    float weight = kUniform ? 6.28318531 * n_dot_l : 3.14159265;
+    if (kGlossySampling && p_spec > 0.0) {
+      float p_hemi = kUniform ? 0.15915494 : n_dot_l * 0.31830989;
+      float pdf = p_spec * sg_vmf_pdf(l, warp_axis, warp_sharpness) + (1.0 - p_spec) * p_hemi;
+      weight = pdf > 0.0 ? n_dot_l / pdf : 0.0;
+    }
+    sum += radiance * f * weight;
   }
-  float inv = params.samples > 0u ? 1.0 / float(params.samples) : 0.0;
+  float inv = 1.0 / float(params.samples);
   vec3 indirect = sum * inv;
   // a: the share of samples that fell back (with the fallback) or were lost (paper mode).
-  imageStore(out_indirect, pixel, vec4(indirect, float((params.flags & SGB_INDIRECT_FLAG_FALLBACK) != 0u ? fell_back : lost) * inv));
+  imageStore(out_indirect, pixel, vec4(indirect, float(kFallback ? fell_back : lost) * inv));
   imageStore(out_combined, pixel, vec4(direct.rgb + indirect, direct.a));
 }

@@ -25,8 +25,8 @@ layout(local_size_x = SGB_SG_DIRECT_GROUP_X, local_size_y = SGB_SG_DIRECT_GROUP_
 layout(std430, binding = SGB_SG_DIRECT_BINDING_VERTICES) readonly buffer Vertices { SceneVertex vertices[]; };
 layout(std430, binding = SGB_SG_DIRECT_BINDING_TRIANGLES) readonly buffer Indices { SceneTriangle scene_triangles[]; };
 layout(std430, binding = SGB_SG_DIRECT_BINDING_MATERIALS) readonly buffer Materials { SceneMaterial materials[]; };
-layout(std430, binding = SGB_SG_DIRECT_BINDING_LOBES) readonly buffer Lobes { SgLightLobe lobes[]; };
-layout(std430, binding = SGB_SG_DIRECT_BINDING_TABLE) readonly buffer Table { vec2 table[]; };
+layout(std140, binding = SGB_SG_DIRECT_BINDING_LOBES) uniform Lobes { SgLightLobe lobes[SGB_MAX_LIGHT_LOBES]; };
+layout(binding = SGB_SG_DIRECT_BINDING_TABLE) uniform samplerBuffer table;
 layout(binding = SGB_SG_DIRECT_BINDING_POSITION, rgba32f) uniform readonly image2D g_position;
 layout(binding = SGB_SG_DIRECT_BINDING_NORMAL, rgba32f) uniform readonly image2D g_normal;
 layout(binding = SGB_SG_DIRECT_BINDING_GEOMETRIC, rgba32f) uniform readonly image2D g_geometric;
@@ -112,7 +112,8 @@ void main() {
     if (k < 32u && params.traced_sharpness > 0.0 && lambda >= params.traced_sharpness)
       ssdf = ((occluded >> k) & 1u) != 0u ? vec2(SGB_OCCLUDED) : vec2(SGB_UNOCCLUDED);
     else if (shadows)
-      ssdf = w0 * table[row0 + k] + uv.x * table[row1 + k] + uv.y * table[row2 + k];
+      ssdf = w0 * texelFetch(table, int(row0 + k)).xy + uv.x * texelFetch(table, int(row1 + k)).xy +
+             uv.y * texelFetch(table, int(row2 + k)).xy;
     // Diffuse: the product with the clamped cosine's SG fixes where Fresnel is taken and which
     // lobe the shadow test integrates.
     SgProduct dp = sg_product(p, lambda, n, SGB_COSINE_SG_SHARPNESS);

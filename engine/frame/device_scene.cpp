@@ -31,11 +31,12 @@ DeviceScene::DeviceScene(GraphExecutor& executor, const Scene& scene, const Bvh&
     const Material& m = scene.materials[i];
     materials[i] = {glm::vec4(m.base_color, m.roughness), glm::vec4(m.emission, m.metallic)};
   }
-  vertices_ = passes::PersistentBuffer::upload(executor, "scene-vertices", vertices.data(), vertices.size() * sizeof(vertices[0]));
-  triangles_ =
-      passes::PersistentBuffer::upload(executor, "scene-triangles", triangles.data(), triangles.size() * sizeof(triangles[0]));
-  materials_ =
-      passes::PersistentBuffer::upload(executor, "scene-materials", materials.data(), materials.size() * sizeof(materials[0]));
+  vertices_ = passes::PersistentBuffer::upload(executor, "scene-vertices", vertices.data(), vertices.size() * sizeof(vertices[0]),
+                                               VK_FORMAT_R32G32B32A32_SFLOAT);
+  triangles_ = passes::PersistentBuffer::upload(executor, "scene-triangles", triangles.data(),
+                                                triangles.size() * sizeof(triangles[0]), VK_FORMAT_R32G32B32A32_UINT);
+  materials_ = passes::PersistentBuffer::upload(executor, "scene-materials", materials.data(),
+                                                materials.size() * sizeof(materials[0]), VK_FORMAT_R32G32B32A32_SFLOAT);
 }
 
 passes::SceneBuffers DeviceScene::import(Graph& g) const {
@@ -44,6 +45,9 @@ passes::SceneBuffers DeviceScene::import(Graph& g) const {
   h.vertices = vertices_->import(g);
   h.triangles = triangles_->import(g);
   h.materials = materials_->import(g);
+  h.vertex_texels = vertices_->texel_view();
+  h.triangle_texels = triangles_->texel_view();
+  h.material_texels = materials_->texel_view();
   h.triangle_count = triangle_count_;
   return h;
 }

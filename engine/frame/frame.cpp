@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
+#include <glm/gtc/packing.hpp>
 
 #include <algorithm>
 #include <bit>
@@ -26,6 +27,19 @@ namespace sgb {
 using namespace graph;
 
 namespace {
+
+// Rows of `terms` floats as half floats, each row padded with zeros to `padded` (even) values, two
+// halves per uint (the lower one first, as GLSL's unpackHalf2x16 reads them).
+std::vector<uint32_t> pack_halves(std::span<const float> values, uint32_t terms, uint32_t padded) {
+  const size_t rows = values.size() / terms;
+  std::vector<uint32_t> packed(rows * padded / 2, 0u);
+  for (size_t r = 0; r < rows; ++r)
+    for (uint32_t j = 0; j < terms; j += 2) {
+      const float lo = values[r * terms + j], hi = j + 1 < terms ? values[r * terms + j + 1] : 0.0f;
+      packed[(r * padded + j) / 2] = glm::packHalf2x16(glm::vec2(lo, hi));
+    }
+  return packed;
+}
 
 // A PCA basis (terms x texels, row-major, as the bake stores it) transposed so that a texel's
 // values are contiguous: the access pattern of the shaders that reconstruct one texel at a time.
@@ -107,6 +121,11 @@ void FrameRenderer::set_light_lobes(std::span<const gpu::SgLightLobe> lobes) {
     l.cosine0 = k.c0;
     l.cosine1 = k.c1;
   }
+  // Padded to SGB_MAX_LIGHT_LOBES: the passes read the lobes as a uniform buffer of that size.
+  if (prepared.size() > SGB_MAX_LIGHT_LOBES)
+    throw InputError(fmt::format("set_light_lobes: {} lobes; the passes take at most {}: fit fewer (--lobes)",
+                                 prepared.size(), SGB_MAX_LIGHT_LOBES));
+  prepared.resize(SGB_MAX_LIGHT_LOBES, gpu::SgLightLobe{});
   lobes_ = passes::PersistentBuffer::upload(executor_, "env-lobes", prepared.data(), prepared.size() * sizeof(gpu::SgLightLobe));
   lobe_count_ = uint32_t(lobes.size());
   vis_table_key_.reset();
@@ -149,15 +168,17 @@ void FrameRenderer::set_distance_maps(uint32_t resolution, uint32_t terms, float
     throw InputError(fmt::format("the bake has {} distance PCA terms; the indirect pass reads at most {}: rebake with "
                                  "--terms {} or fewer",
                                  terms, passes::kMaxDistanceTerms, passes::kMaxDistanceTerms));
-  // Padded to a multiple of 4 per texel: the gather reads a texel's values as vec4s.
-  const uint32_t padded = (terms + 3) / 4 * 4;
+  // Half floats, a texel's values (a vertex's coefficients) together and padded to a multiple of 8:
+  // the gather reads them as uvec4s of 8 halves.
+  const uint32_t padded = (terms + 7) / 8 * 8;
   const std::vector<float> transposed = texel_major(eigenvectors, terms, texels);
-  std::vector<float> basis(texels * padded, 0.0f);
-  for (size_t t = 0; t < texels; ++t)
-    std::copy_n(transposed.begin() + ptrdiff_t(t * terms), terms, basis.begin() + ptrdiff_t(t * padded));
-  map_mean_ = passes::PersistentBuffer::upload(executor_, "map-mean", mean.data(), mean.size_bytes());
-  map_basis_ = passes::PersistentBuffer::upload(executor_, "map-basis", basis.data(), basis.size() * sizeof(float));
-  map_coefficients_ = passes::PersistentBuffer::upload(executor_, "map-coefficients", coefficients.data(), coefficients.size_bytes());
+  const std::vector<uint32_t> basis = pack_halves(transposed, terms, padded);
+  const std::vector<uint32_t> coeffs = pack_halves(coefficients, terms, padded);
+  map_mean_ = passes::PersistentBuffer::upload(executor_, "map-mean", mean.data(), mean.size_bytes(), VK_FORMAT_R32_SFLOAT);
+  map_basis_ = passes::PersistentBuffer::upload(executor_, "map-basis", basis.data(), basis.size() * sizeof(uint32_t),
+                                                VK_FORMAT_R32G32B32A32_UINT);
+  map_coefficients_ = passes::PersistentBuffer::upload(executor_, "map-coefficients", coeffs.data(),
+                                                       coeffs.size() * sizeof(uint32_t), VK_FORMAT_R32G32B32A32_UINT);
   map_resolution_ = resolution;
   map_terms_ = terms;
   map_scale_ = distance_scale;
@@ -228,11 +249,13 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
     const bool shadows = s.shadows && vis_mean_ != nullptr;
     const bool specular = s.specular.value_or(any_glossy_);
     BufferHandle table, irradiance;
+    VkBufferView table_texels = VK_NULL_HANDLE;
     if (shadows) {
       const uint64_t table_bytes = uint64_t(vertex_count_) * lobe_count_ * 8;
       if (!vis_table_ || vis_table_->size_bytes() < table_bytes) {
         const std::vector<uint8_t> zeros(table_bytes);
-        vis_table_ = passes::PersistentBuffer::upload(executor_, "vertex-visibility-table", zeros.data(), zeros.size());
+        vis_table_ = passes::PersistentBuffer::upload(executor_, "vertex-visibility-table", zeros.data(), zeros.size(),
+                                                      VK_FORMAT_R32G32_SFLOAT);
         vis_table_key_.reset();
       }
       if (!vis_irradiance_) {
@@ -241,6 +264,7 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
         vis_table_key_.reset();
       }
       table = vis_table_->import(g);
+      table_texels = vis_table_->texel_view();
       irradiance = vis_irradiance_->import(g);
       const VisTableKey wanted{s.env_rotation_deg, specular, s.cosine};
       const bool current = vis_table_key_ && vis_table_key_->rotation_deg == wanted.rotation_deg &&
@@ -258,9 +282,10 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
     } else {
       if (!dummy_) {
         const float zeros[4] = {};
-        dummy_ = passes::PersistentBuffer::upload(executor_, "dummy", zeros, sizeof(zeros));
+        dummy_ = passes::PersistentBuffer::upload(executor_, "dummy", zeros, sizeof(zeros), VK_FORMAT_R32G32_SFLOAT);
       }
       table = dummy_->import(g);
+      table_texels = dummy_->texel_view();
     }
     passes::SgDirectParams dp;
     dp.camera = s.camera;
@@ -273,7 +298,7 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
     dp.specular = specular;
     dp.shadows = shadows;
     dp.traced_sharpness = s.traced_shadow_sharpness;
-    direct = passes::add_sg_direct_pass(g, {scene, lobes, table, primary.position, primary.normal, primary.geometric,
+    direct = passes::add_sg_direct_pass(g, {scene, lobes, table, table_texels, primary.position, primary.normal, primary.geometric,
                                             primary.barycentrics, primary.radiance},
                                         dp);
     radiance = direct.total;
@@ -290,9 +315,11 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
       ip.trace_all = s.trace_all;
       ip.exact = s.exact_interpolation;
       ip.specular_sampling = s.specular_sampling;
+      ip.glossy_materials = any_glossy_;
+      ip.uniform = s.uniform_hemisphere;
       ip.env_intensity = s.env_intensity;
       const passes::DistanceMapBuffers maps{map_mean_->import(g), map_basis_->import(g), map_coefficients_->import(g),
-                                            map_resolution_, map_terms_, map_scale_, map_miss_below_};
+                                            map_mean_->texel_view(), map_basis_->texel_view(), map_coefficients_->texel_view(), map_resolution_, map_terms_, map_scale_, map_miss_below_};
       const passes::IndirectOutputs io = passes::add_indirect_gather_pass(
           g, {scene, maps, primary.position, primary.normal, primary.geometric, primary.barycentrics, direct.diffuse, direct.total, irradiance},
           ip);

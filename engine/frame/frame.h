@@ -69,6 +69,7 @@ struct FrameSettings {
   bool trace_all = false;        // indirect: every sample's hit from the BVH (separates the maps' error from the screen's)
   bool exact_interpolation = false;  // indirect: the exact variant (each vertex's map in its own frame)
   bool specular_sampling = true;     // indirect: glossy materials also sample their SG lobe (false: a check)
+  bool uniform_hemisphere = false;   // indirect: uniform hemisphere sampling (the paper's) instead of cosine-weighted
 };
 
 struct FrameResult {

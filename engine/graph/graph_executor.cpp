@@ -127,8 +127,8 @@ VkImageView PassContext::view(ImageHandle h) const {
 }
 
 vk::ComputePipeline& PassContext::pipeline(const std::string& shader, std::span<const vk::BindingDecl> bindings,
-                                           uint32_t push_bytes) {
-  return executor_.pipelines_.get(shader, bindings, push_bytes);
+                                           uint32_t push_bytes, std::span<const uint32_t> specialization) {
+  return executor_.pipelines_.get(shader, bindings, push_bytes, specialization);
 }
 
 void PassContext::bind(const vk::ComputePipeline& pipeline, const vk::DescriptorWriter& writer) {

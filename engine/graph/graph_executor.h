@@ -38,7 +38,8 @@ class PassContext {
   VkImageView view(ImageHandle h) const;
 
   // Compute helpers: pipeline from the cache, a descriptor set for this execution, dispatch.
-  vk::ComputePipeline& pipeline(const std::string& shader, std::span<const vk::BindingDecl> bindings, uint32_t push_bytes);
+  vk::ComputePipeline& pipeline(const std::string& shader, std::span<const vk::BindingDecl> bindings, uint32_t push_bytes,
+                                std::span<const uint32_t> specialization = {});
   void bind(const vk::ComputePipeline& pipeline, const vk::DescriptorWriter& writer);
   template <class T>
   void push_constants(const vk::ComputePipeline& pipeline, const T& value) {

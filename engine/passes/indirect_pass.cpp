@@ -27,14 +27,20 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
   push.miss_below = in.maps.miss_below;
   push.seed = p.seed;
   push.depth_tolerance = p.depth_tolerance;
-  push.flags = (p.fallback ? SGB_INDIRECT_FLAG_FALLBACK : 0u) | (p.trace_all ? SGB_INDIRECT_FLAG_TRACE_ALL : 0u) |
-               (p.exact ? SGB_INDIRECT_FLAG_EXACT : 0u) | (p.specular_sampling ? 0u : SGB_INDIRECT_FLAG_COSINE_ONLY);
+  // The variant is compiled in (specialization constants), not branched on.
+  const uint32_t flags = (p.fallback ? SGB_INDIRECT_FLAG_FALLBACK : 0u) | (p.trace_all ? SGB_INDIRECT_FLAG_TRACE_ALL : 0u) |
+                         (p.exact ? SGB_INDIRECT_FLAG_EXACT : 0u) | (p.specular_sampling ? 0u : SGB_INDIRECT_FLAG_COSINE_ONLY) |
+                         (p.glossy_materials ? SGB_INDIRECT_FLAG_GLOSSY : 0u) | (p.uniform ? SGB_INDIRECT_FLAG_UNIFORM : 0u);
+  const vk::Specialization spec{(in.maps.terms + 7) / 8, flags};
   push.env_intensity = p.env_intensity;
   IndirectOutputs out;
   g.add_pass("indirect-gather", [&](PassBuilder& b) {
-    BufferHandle vertices = b.read(in.scene.vertices), triangles = b.read(in.scene.triangles),
-                 materials = b.read(in.scene.materials), mean = b.read(in.maps.mean), basis = b.read(in.maps.basis),
-                 coeffs = b.read(in.maps.coefficients);
+    b.read(in.scene.vertices, Access::SampledRead);
+    b.read(in.scene.triangles, Access::SampledRead);
+    b.read(in.scene.materials, Access::SampledRead);
+    b.read(in.maps.mean, Access::SampledRead);
+    b.read(in.maps.basis, Access::SampledRead);
+    b.read(in.maps.coefficients, Access::SampledRead);
     ImageHandle position = b.read(in.position), normal = b.read(in.normal), geometric = b.read(in.geometric),
                 bary = b.read(in.barycentrics), diffuse = b.read(in.diffuse), direct = b.read(in.direct);
     BufferHandle irradiance = b.read(in.irradiance);
@@ -43,14 +49,15 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
     const ImageDesc desc{p.width, p.height, ImageFormat::RGBA32F};
     out.indirect = b.write(b.create("indirect-radiance", desc));
     out.combined = b.write(b.create("combined-radiance", desc));
-    return [=, o = out, nodes = in.scene.bvh.node_texels, tris = in.scene.bvh.triangle_texels](PassContext& ctx) {
+    return [=, o = out, nodes = in.scene.bvh.node_texels, tris = in.scene.bvh.triangle_texels,
+                scene = in.scene, mean = in.maps.mean_texels, basis = in.maps.basis_texels, coeffs = in.maps.coefficient_texels](PassContext& ctx) {
       static const vk::BindingDecl bindings[] = {
-          {SGB_INDIRECT_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_INDIRECT_BINDING_TRIANGLES, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_INDIRECT_BINDING_MATERIALS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_INDIRECT_BINDING_MEAN, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_INDIRECT_BINDING_BASIS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_INDIRECT_BINDING_COEFFS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
+          {SGB_INDIRECT_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_INDIRECT_BINDING_TRIANGLES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_INDIRECT_BINDING_MATERIALS, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_INDIRECT_BINDING_MEAN, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_INDIRECT_BINDING_BASIS, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_INDIRECT_BINDING_COEFFS, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_INDIRECT_BINDING_POSITION, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_INDIRECT_BINDING_NORMAL, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_INDIRECT_BINDING_GEOMETRIC, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
@@ -63,14 +70,14 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
           {SGB_INDIRECT_BINDING_NODES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_INDIRECT_BINDING_BVH_TRIS, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
       };
-      vk::ComputePipeline& pipeline = ctx.pipeline("indirect_gather", bindings, sizeof(gpu::IndirectParams));
+      vk::ComputePipeline& pipeline = ctx.pipeline("indirect_gather", bindings, sizeof(gpu::IndirectParams), spec);
       ctx.bind(pipeline, vk::DescriptorWriter()
-                             .storage_buffer(SGB_INDIRECT_BINDING_VERTICES, ctx.buffer(vertices))
-                             .storage_buffer(SGB_INDIRECT_BINDING_TRIANGLES, ctx.buffer(triangles))
-                             .storage_buffer(SGB_INDIRECT_BINDING_MATERIALS, ctx.buffer(materials))
-                             .storage_buffer(SGB_INDIRECT_BINDING_MEAN, ctx.buffer(mean))
-                             .storage_buffer(SGB_INDIRECT_BINDING_BASIS, ctx.buffer(basis))
-                             .storage_buffer(SGB_INDIRECT_BINDING_COEFFS, ctx.buffer(coeffs))
+                             .uniform_texel_buffer(SGB_INDIRECT_BINDING_VERTICES, scene.vertex_texels)
+                             .uniform_texel_buffer(SGB_INDIRECT_BINDING_TRIANGLES, scene.triangle_texels)
+                             .uniform_texel_buffer(SGB_INDIRECT_BINDING_MATERIALS, scene.material_texels)
+                             .uniform_texel_buffer(SGB_INDIRECT_BINDING_MEAN, mean)
+                             .uniform_texel_buffer(SGB_INDIRECT_BINDING_BASIS, basis)
+                             .uniform_texel_buffer(SGB_INDIRECT_BINDING_COEFFS, coeffs)
                              .storage_image(SGB_INDIRECT_BINDING_POSITION, ctx.view(position))
                              .storage_image(SGB_INDIRECT_BINDING_NORMAL, ctx.view(normal))
                              .storage_image(SGB_INDIRECT_BINDING_GEOMETRIC, ctx.view(geometric))

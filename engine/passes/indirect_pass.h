@@ -14,7 +14,10 @@ namespace sgb::passes {
 struct DistanceMapBuffers {
   graph::BufferHandle mean;          // float[T]
   graph::BufferHandle basis;         // float[T][N_D]: a texel's N_D values together
-  graph::BufferHandle coefficients;  // float[V][N_D]
+  graph::BufferHandle coefficients;  // float[V][N_D padded to a multiple of 4]
+  VkBufferView mean_texels = VK_NULL_HANDLE;          // R32F texel view of mean
+  VkBufferView basis_texels = VK_NULL_HANDLE;         // RGBA32F texel view of basis
+  VkBufferView coefficient_texels = VK_NULL_HANDLE;   // RGBA32F texel view of coefficients
   uint32_t resolution = 0;           // R
   uint32_t terms = 0;                // N_D, at most kMaxDistanceTerms
   float distance_scale = 0.0f;       // the encoding's s
@@ -41,6 +44,8 @@ struct IndirectParams {
   bool trace_all = false;         // every sample's hit from the BVH (the check's variant)
   bool exact = false;             // exact variant (three reconstructions per sample) instead of the fast one
   bool specular_sampling = true;  // glossy materials sample their SG lobe too (false: cosine only, a check)
+  bool glossy_materials = true;   // the scene has glossy materials (false compiles their sampling out)
+  bool uniform = false;           // uniform hemisphere sampling (the paper's) instead of cosine-weighted
   float env_intensity = 1.0f;
 };
 

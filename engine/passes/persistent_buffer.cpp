@@ -29,7 +29,8 @@ std::unique_ptr<PersistentBuffer> PersistentBuffer::upload(GraphExecutor& execut
   if (bytes > 0) std::memcpy(staging.mapped(), data, bytes);
   result->buffer_ = vk::Buffer(context, executor.allocator(), size,
                                VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT |
-                                   VK_BUFFER_USAGE_TRANSFER_SRC_BIT | VK_BUFFER_USAGE_UNIFORM_TEXEL_BUFFER_BIT,
+                                   VK_BUFFER_USAGE_TRANSFER_SRC_BIT | VK_BUFFER_USAGE_UNIFORM_TEXEL_BUFFER_BIT |
+                                   VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT,
                                vk::MemoryUsage::DeviceLocal, name);
   result->physical_ = ImportedPhysical{&result->buffer_, nullptr, Access::None};
   if (texel_format != VK_FORMAT_UNDEFINED) {

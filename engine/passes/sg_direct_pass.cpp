@@ -105,8 +105,8 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
   SgDirectOutputs out;
   g.add_pass("sg-direct", [&](PassBuilder& b) {
     BufferHandle vertices = b.read(in.scene.vertices), triangles = b.read(in.scene.triangles),
-                 materials = b.read(in.scene.materials), lobes = b.read(in.lobes);
-    BufferHandle table = b.read(in.table);
+                 materials = b.read(in.scene.materials), lobes = b.read(in.lobes, Access::UniformRead);
+    b.read(in.table, Access::SampledRead);
     ImageHandle mask = b.read(sun_mask);
     ImageHandle position = b.read(in.position), normal = b.read(in.normal), geometric = b.read(in.geometric),
                 bary = b.read(in.barycentrics), background = b.read(in.background);
@@ -115,13 +115,13 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
     out.spec_lobe = b.write(b.create("direct-spec-lobe", desc));
     out.spec_color = b.write(b.create("direct-spec-color", desc));
     out.total = b.write(b.create("direct-radiance", desc));
-    return [=, o = out](PassContext& ctx) {
+    return [=, o = out, table = in.table_texels](PassContext& ctx) {
       static const vk::BindingDecl bindings[] = {
           {SGB_SG_DIRECT_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
           {SGB_SG_DIRECT_BINDING_TRIANGLES, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
           {SGB_SG_DIRECT_BINDING_MATERIALS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_SG_DIRECT_BINDING_LOBES, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_SG_DIRECT_BINDING_TABLE, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
+          {SGB_SG_DIRECT_BINDING_LOBES, VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER},
+          {SGB_SG_DIRECT_BINDING_TABLE, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_SG_DIRECT_BINDING_POSITION, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_SG_DIRECT_BINDING_NORMAL, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_SG_DIRECT_BINDING_GEOMETRIC, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
@@ -138,8 +138,8 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
                              .storage_buffer(SGB_SG_DIRECT_BINDING_VERTICES, ctx.buffer(vertices))
                              .storage_buffer(SGB_SG_DIRECT_BINDING_TRIANGLES, ctx.buffer(triangles))
                              .storage_buffer(SGB_SG_DIRECT_BINDING_MATERIALS, ctx.buffer(materials))
-                             .storage_buffer(SGB_SG_DIRECT_BINDING_LOBES, ctx.buffer(lobes))
-                             .storage_buffer(SGB_SG_DIRECT_BINDING_TABLE, ctx.buffer(table))
+                             .uniform_buffer(SGB_SG_DIRECT_BINDING_LOBES, ctx.buffer(lobes))
+                             .uniform_texel_buffer(SGB_SG_DIRECT_BINDING_TABLE, table)
                              .storage_image(SGB_SG_DIRECT_BINDING_POSITION, ctx.view(position))
                              .storage_image(SGB_SG_DIRECT_BINDING_NORMAL, ctx.view(normal))
                              .storage_image(SGB_SG_DIRECT_BINDING_GEOMETRIC, ctx.view(geometric))

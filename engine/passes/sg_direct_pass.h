@@ -51,6 +51,7 @@ struct SgDirectInputs {
   SceneBuffers scene;
   graph::BufferHandle lobes;   // gpu::SgLightLobe[lobe_count]
   graph::BufferHandle table;   // from add_vertex_visibility_pass (any 16-byte buffer when !shadows: not read)
+  VkBufferView table_texels = VK_NULL_HANDLE;  // RG32F uniform texel view of `table` (what sg-direct reads)
   graph::ImageHandle position, normal, geometric, barycentrics, background;  // the G-buffer pass's
 };
 

@@ -11,7 +11,7 @@
 namespace sgb::vk {
 
 ComputePipeline::ComputePipeline(Context& context, const std::string& shader_name, std::span<const BindingDecl> bindings,
-                                 uint32_t push_constant_bytes)
+                                 uint32_t push_constant_bytes, std::span<const uint32_t> specialization)
     : context_(context), name_(shader_name), bindings_(bindings.begin(), bindings.end()), push_bytes_(push_constant_bytes) {
   const shaders::Spirv* spirv = nullptr;
   try {
@@ -56,6 +56,10 @@ ComputePipeline::ComputePipeline(Context& context, const std::string& shader_nam
     info.stage.stage = VK_SHADER_STAGE_COMPUTE_BIT;
     info.stage.module = module_;
     info.stage.pName = "main";
+    std::vector<VkSpecializationMapEntry> entries(specialization.size());
+    for (uint32_t i = 0; i < entries.size(); ++i) entries[i] = {i, uint32_t(i * sizeof(uint32_t)), sizeof(uint32_t)};
+    VkSpecializationInfo spec{uint32_t(entries.size()), entries.data(), specialization.size_bytes(), specialization.data()};
+    if (!specialization.empty()) info.stage.pSpecializationInfo = &spec;
     info.layout = layout_;
     SGB_VK_CHECK(vkCreateComputePipelines(device, VK_NULL_HANDLE, 1, &info, nullptr, &pipeline_));
   } catch (...) {
@@ -79,10 +83,13 @@ void ComputePipeline::destroy() {
   module_ = VK_NULL_HANDLE;
 }
 
-ComputePipeline& PipelineCache::get(const std::string& name, std::span<const BindingDecl> bindings, uint32_t push_bytes) {
-  auto it = pipelines_.find(name);
+ComputePipeline& PipelineCache::get(const std::string& name, std::span<const BindingDecl> bindings, uint32_t push_bytes,
+                                    std::span<const uint32_t> specialization) {
+  auto key = std::make_pair(name, Specialization(specialization.begin(), specialization.end()));
+  auto it = pipelines_.find(key);
   if (it == pipelines_.end())
-    it = pipelines_.emplace(name, std::make_unique<ComputePipeline>(context_, name, bindings, push_bytes)).first;
+    it = pipelines_.emplace(std::move(key), std::make_unique<ComputePipeline>(context_, name, bindings, push_bytes, specialization))
+             .first;
   ComputePipeline& p = *it->second;
   bool same = p.push_constant_bytes() == push_bytes && p.bindings().size() == bindings.size() &&
               std::equal(bindings.begin(), bindings.end(), p.bindings().begin(),

@@ -8,6 +8,7 @@
 #include <map>
 #include <memory>
 #include <span>
+#include <utility>
 #include <string>
 #include <vector>
 
@@ -20,10 +21,15 @@ struct BindingDecl {
   VkDescriptorType type = VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
 };
 
+// A pipeline's specialization: value i is the shader's `layout(constant_id = i)` uint (or bool:
+// 0 or 1). Shaders fold their variant switches into these, so that code a variant does not run is
+// compiled out: lavapipe executes both sides of every branch the 8 lanes do not agree on.
+using Specialization = std::vector<uint32_t>;
+
 class ComputePipeline {
  public:
   ComputePipeline(Context& context, const std::string& shader_name, std::span<const BindingDecl> bindings,
-                  uint32_t push_constant_bytes);
+                  uint32_t push_constant_bytes, std::span<const uint32_t> specialization = {});
   ~ComputePipeline();
   ComputePipeline(const ComputePipeline&) = delete;
   ComputePipeline& operator=(const ComputePipeline&) = delete;
@@ -51,12 +57,14 @@ class ComputePipeline {
 class PipelineCache {
  public:
   explicit PipelineCache(Context& context) : context_(context) {}
-  ComputePipeline& get(const std::string& shader_name, std::span<const BindingDecl> bindings, uint32_t push_constant_bytes);
+  // One pipeline per shader name and specialization.
+  ComputePipeline& get(const std::string& shader_name, std::span<const BindingDecl> bindings, uint32_t push_constant_bytes,
+                       std::span<const uint32_t> specialization = {});
   size_t size() const { return pipelines_.size(); }
 
  private:
   Context& context_;
-  std::map<std::string, std::unique_ptr<ComputePipeline>> pipelines_;
+  std::map<std::pair<std::string, Specialization>, std::unique_ptr<ComputePipeline>> pipelines_;
 };
 
 // Descriptor sets that live for one graph execution: pools grow on demand and are reset at the

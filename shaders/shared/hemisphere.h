@@ -74,15 +74,16 @@ SGB_INLINE float sgb_atan_unit(float v) {  // v in [-1, 1]
 
 // [0,1]^2 -> unit disk (concentric): p = 2 s - 1; where |p.x| > |p.y|, radius p.x at angle
 // (pi/4) p.y / p.x; elsewhere radius p.y at angle pi/2 - (pi/4) p.x / p.y.
+// Written without branches (one division, one sine and one cosine, then selects): GPUs and lavapipe
+// run both sides of a branch their lanes disagree on. The same operations as the two-branch form.
 SGB_INLINE vec2 sgb_square_to_disk(vec2 s) {
   float px = 2.0f * s.x - 1.0f, py = 2.0f * s.y - 1.0f;
-  if (px == 0.0f && py == 0.0f) return vec2(0.0f, 0.0f);
-  if (abs(px) > abs(py)) {
-    float phi = 0.78539816f * (py / px);
-    return vec2(px * sgb_cos_quarter(phi), px * sgb_sin_quarter(phi));
-  }
-  float theta = 0.78539816f * (px / py);  // cos(pi/2 - theta) = sin(theta)
-  return vec2(py * sgb_sin_quarter(theta), py * sgb_cos_quarter(theta));
+  bool wide = abs(px) > abs(py);
+  float r = wide ? px : py;      // the radius (signed)
+  float other = wide ? py : px;
+  float angle = r != 0.0f ? 0.78539816f * (other / r) : 0.0f;  // cos(pi/2 - theta) = sin(theta)
+  float c = r * sgb_cos_quarter(angle), sn = r * sgb_sin_quarter(angle);
+  return wide ? vec2(c, sn) : vec2(sn, c);
 }
 
 // Unit disk -> [0,1]^2, the inverse of sgb_square_to_disk: the branch follows from |x| >= |y|.

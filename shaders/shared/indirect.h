@@ -2,7 +2,9 @@
 #define SGB_SHARED_INDIRECT_H
 // Layout of the indirect gather pass (issue 7, paper eq. 4 and 5; METHOD.md section 1):
 // "indirect-gather" (shaders/indirect_gather.comp): per pixel that shows geometry, N_s directions
-// s_k cosine-weighted around the shading normal (glossy materials: half of them from the BRDF's SG
+// s_k cosine-weighted around the shading normal (or uniform, the paper's choice), stratified: a
+// Hammersley set on the square shifted by a random offset per pixel, mapped by the concentric map
+// (whose equal-area texel then needs no inverse trigonometry) (glossy materials: half of them from the BRDF's SG
 // lobe by vMF sampling, weighted by the mixture's pdf; L0 at x_k stays its diffuse radiance); each one's hit distance l from the bake's PCA
 // distance maps of the pixel's triangle (fast variant: the three vertices' coefficients
 // interpolated with the barycentrics, one reconstruction in the frame of the interpolated vertex
@@ -41,11 +43,18 @@
 #define SGB_INDIRECT_BINDING_NODES 15       // usamplerBuffer, BVH nodes (fallback and traced variant)
 #define SGB_INDIRECT_BINDING_BVH_TRIS 16    // samplerBuffer, BVH triangles
 
-#define SGB_INDIRECT_FLAG_FALLBACK 1u   // samples whose screen lookup fails are traced and shaded in object space
-#define SGB_INDIRECT_FLAG_TRACE_ALL 2u  // every sample's hit from the BVH instead of the distance maps (the check's variant)
+// Specialization constants (constant_id): the variant is compiled, not branched on, because
+// lavapipe runs both sides of a branch whenever its 8 lanes disagree.
+#define SGB_INDIRECT_SPEC_OCTETS 0  // uint: N_D / 8 rounded up (a texel's basis values: that many uvec4s of 8 halves)
+#define SGB_INDIRECT_SPEC_FLAGS 1  // uint: SGB_INDIRECT_FLAG_*
+
+#define SGB_INDIRECT_FLAG_FALLBACK 1u     // samples whose screen lookup fails are traced and shaded in object space
+#define SGB_INDIRECT_FLAG_TRACE_ALL 2u    // every sample's hit from the BVH instead of the distance maps (the check's variant)
+#define SGB_INDIRECT_FLAG_EXACT 4u        // exact variant: each vertex's map reconstructed in its own frame, the three
+                                          // encoded values interpolated with the barycentrics, then decoded
 #define SGB_INDIRECT_FLAG_COSINE_ONLY 8u  // glossy materials too sample the cosine only (a check of the mixture)
-#define SGB_INDIRECT_FLAG_EXACT 4u      // exact variant: each vertex's map reconstructed in its own frame, the three
-                                        // encoded values interpolated with the barycentrics, then decoded
+#define SGB_INDIRECT_FLAG_GLOSSY 16u      // the scene has glossy materials (else their sampling code is compiled out)
+#define SGB_INDIRECT_FLAG_UNIFORM 32u     // uniform instead of cosine-weighted hemisphere sampling (the paper's choice)
 
 // The most N_D the gather keeps in registers.
 #define SGB_INDIRECT_MAX_TERMS 64
@@ -63,7 +72,7 @@ struct IndirectParams {
   uint seed;
   float depth_tolerance;   // relative: a screen hit must lie within this fraction of l of x_k
   uint pad0;
-  uint flags;              // SGB_INDIRECT_FLAG_*
+  uint pad1;
   float env_intensity;     // scales the vertex irradiance (the fallback's)
 };
 SGB_GPU_END

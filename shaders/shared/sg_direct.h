@@ -82,6 +82,11 @@
 SGB_GPU_BEGIN
 // One environment lobe: radiance(v) = amplitude exp(sharpness (dot(v, axis) - 1)), axis in the
 // environment map's own frame (the passes apply the rotation).
+// The most lobes a frame takes: the lobes are a uniform buffer of this many (64 KiB, the least
+// maxUniformBufferRange Vulkan guarantees is 16 KiB but lavapipe's and desktop GPUs' is 64 KiB),
+// so that every lane reads the same lobe with one load instead of a load per lane.
+#define SGB_MAX_LIGHT_LOBES 1024
+
 struct SgLightLobe {
   vec4 axis_sharpness;  // xyz unit axis, w sharpness
   vec4 amplitude;       // rgb radiance at the axis, a: 0
