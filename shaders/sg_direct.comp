@@ -19,12 +19,18 @@
 #include "shared/sg_direct.h"
 #include "lib/environment.glsl"
 #include "lib/sg_visibility.glsl"
+#include "lib/scene_texels.glsl"
 
 layout(local_size_x = SGB_SG_DIRECT_GROUP_X, local_size_y = SGB_SG_DIRECT_GROUP_Y) in;
+// The variant is compiled in (lavapipe runs both sides of every branch its lanes disagree on).
+layout(constant_id = 0) const uint kFlags = SGB_COSINE_ACCURATE | SGB_SG_DIRECT_FLAG_SHADOWS;
+const bool kAccurate = (kFlags & SGB_SG_DIRECT_FLAG_COSINE_MASK) == SGB_COSINE_ACCURATE;
+const bool kShadows = (kFlags & SGB_SG_DIRECT_FLAG_SHADOWS) != 0u;
+const bool kSpecular = (kFlags & SGB_SG_DIRECT_FLAG_SPECULAR) != 0u;
 
-layout(std430, binding = SGB_SG_DIRECT_BINDING_VERTICES) readonly buffer Vertices { SceneVertex vertices[]; };
-layout(std430, binding = SGB_SG_DIRECT_BINDING_TRIANGLES) readonly buffer Indices { SceneTriangle scene_triangles[]; };
-layout(std430, binding = SGB_SG_DIRECT_BINDING_MATERIALS) readonly buffer Materials { SceneMaterial materials[]; };
+layout(binding = SGB_SG_DIRECT_BINDING_VERTICES) uniform samplerBuffer vertex_texels;
+layout(binding = SGB_SG_DIRECT_BINDING_TRIANGLES) uniform usamplerBuffer triangle_texels;
+layout(binding = SGB_SG_DIRECT_BINDING_MATERIALS) uniform samplerBuffer material_texels;
 layout(std140, binding = SGB_SG_DIRECT_BINDING_LOBES) uniform Lobes { SgLightLobe lobes[SGB_MAX_LIGHT_LOBES]; };
 layout(binding = SGB_SG_DIRECT_BINDING_TABLE) uniform samplerBuffer table;
 layout(binding = SGB_SG_DIRECT_BINDING_POSITION, rgba32f) uniform readonly image2D g_position;
@@ -40,6 +46,58 @@ layout(binding = SGB_SG_DIRECT_BINDING_SUN_MASK, r32ui) uniform readonly uimage2
 layout(push_constant, std430) uniform Params { SgDirectParams params; };
 
 
+// The pixel's shading state, shared by the three lobe loops below.
+vec3 px_n, px_v, px_f0, px_warp_axis;
+float px_n_dot_v, px_alpha, px_warp_sharpness, px_ndf_amplitude;
+bool px_specular, px_rough_specular;
+vec3 acc_diffuse, acc_spec, acc_rough;
+
+// Adds lobe k. vis: for kind 0 the visible parts (diffuse, specular) themselves; for kind 1 the
+// SSDF at the diffuse product axis and at the lobe axis; for kind 2 the diffuse visible part and
+// the SSDF at the lobe axis. `kind` is a constant at every call: the unused paths compile out.
+void add_lobe(uint k, vec2 vis, const uint kind) {
+  vec4 ls = lobes[k].axis_sharpness;  // unit axis and sharpness within the toolkit's range (host)
+  vec3 a = lobes[k].amplitude.rgb;
+  vec3 p = sgb_env_rotate(ls.xyz, params.env.rotation_cos, -params.env.rotation_sin);  // world axis
+  float lambda = ls.w;
+  vec3 n = px_n, v = px_v;
+  float cn = dot(p, n);
+  // A lobe wholly below the horizon adds at most e^-20 of its energy above it (the threshold
+  // 20 + log(max(lambda, 1)) is the host's, in amplitude.w); the paper's single-SG cosine leaks
+  // such light, so its mode keeps every lobe.
+  if (kAccurate && cn < 0.0 && lambda * (1.0 - sqrt(max(1.0 - cn * cn, 0.0))) > lobes[k].amplitude.w) return;
+  // The diffuse product's axis and sharpness (sg_product with the clamped cosine's SG, unit axes):
+  // where Fresnel is taken and which lobe the shadow test integrates.
+  vec3 q = lambda * p + SGB_COSINE_SG_SHARPNESS * n;
+  float q_len = length(q);
+  vec3 dp_axis = q_len > 1e-18 ? q / q_len : n;
+  float dp_sharpness = max(q_len, float(SG_MIN_SHARPNESS));
+  float cosine = kAccurate ? sg_clamped_cosine_accurate_at(SgCosineConstants(lobes[k].cosine0, lobes[k].cosine1), cn)
+                           : sg_clamped_cosine_paper(p, lambda, n);
+  float vis_d = kind == 1u ? visible_part(dp_sharpness, vis.x) : vis.x;
+  vec3 h = sg_safe_normalize(v + dp_axis, n);
+  float v_dot_h = clamp(dot(v, h), 0.0, 1.0);
+  acc_diffuse += a * (vec3(1.0) - schlick(vec3(0.04), v_dot_h)) * (cosine * vis_d);  // the dielectric layer's
+  // A rough lobe is smooth across the light lobe: the exact glTF specular D V F at the axis of the
+  // lobe's product with the cosine, times the lobe's clamped-cosine integral.
+  float n_dot_q = dot(n, dp_axis);
+  if (px_rough_specular && n_dot_q > 0.0) {
+    float ggx = ggx_ndf(clamp(dot(n, h), 0.0, 1.0), px_alpha);
+    acc_rough += a * schlick(px_f0, v_dot_h) * (ggx * smith_visibility(n_dot_q, px_n_dot_v, px_alpha) * cosine * vis_d);
+  }
+  if (kSpecular && px_specular) {
+    SgProduct sp = sg_product(px_warp_axis, px_warp_sharpness, p, lambda);
+    float n_dot_l = dot(n, sp.axis);
+    if (n_dot_l > 0.0) {
+      float inner = sg_inner_product(px_warp_axis, px_warp_sharpness, p, lambda);
+      float vis_s = kind == 0u ? vis.y : visible_part(sp.sharpness, vis.y);
+      vec3 hs = sg_safe_normalize(v + sp.axis, n);
+      vec3 fresnel_s = schlick(px_f0, clamp(dot(v, hs), 0.0, 1.0));
+      acc_spec += a * fresnel_s * (smith_visibility(n_dot_l, px_n_dot_v, px_alpha) * n_dot_l * px_ndf_amplitude * inner * vis_s);
+    }
+  }
+}
+
 void main() {
   ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
   if (pixel.x >= int(params.width) || pixel.y >= int(params.height)) return;
@@ -53,108 +111,80 @@ void main() {
     return;
   }
   vec3 x = imageLoad(g_position, pixel).xyz;
-  vec3 ng = ng_tri.xyz;
-  vec4 n_mat = imageLoad(g_normal, pixel);
-  vec3 n = n_mat.xyz;
+  vec3 n = imageLoad(g_normal, pixel).xyz;
   vec2 uv = imageLoad(g_bary, pixel).xy;
-  SceneTriangle st = scene_triangles[tri];
-  SceneMaterial m = materials[st.indices.w];
+  uvec4 st = scene_triangle(triangle_texels, tri);
+  SceneMaterial m = scene_material(material_texels, st.w);
   vec3 base = m.base_color_roughness.rgb;
   float roughness = clamp(m.base_color_roughness.a, 0.0, 1.0);
   float metallic = clamp(m.emission_metallic.a, 0.0, 1.0);
   vec3 emission = m.emission_metallic.rgb;
 
   vec3 v = sg_safe_normalize(params.camera.eye.xyz - x, n);
-  float n_dot_v = max(dot(n, v), 1e-4);
+  px_n = n;
+  px_v = v;
+  px_n_dot_v = max(dot(n, v), 1e-4);
   float w0 = 1.0 - uv.x - uv.y;
-  // The bake's hemispheres face the vertex normals; the G-buffer's normal faces the camera.
-  vec3 n_vertices = w0 * vertices[st.indices.x].normal.xyz + uv.x * vertices[st.indices.y].normal.xyz +
-                    uv.y * vertices[st.indices.z].normal.xyz;
-  bool shadows = (params.flags & SGB_SG_DIRECT_FLAG_SHADOWS) != 0u && dot(n_vertices, n) > 0.0;
-  bool accurate = (params.flags & SGB_SG_DIRECT_FLAG_COSINE_MASK) == SGB_COSINE_ACCURATE;
   // Glossy materials (frame.h is_glossy: roughness < SGB_GLOSSY_ROUGHNESS or any metallic) get the
   // SG specular lobe when the pass has it; rough dielectrics get their specular term folded into
-  // the lobe sums by evaluating the exact GGX BRDF at the diffuse product axis (below).
+  // the lobe sums by evaluating the exact GGX BRDF at the diffuse product axis.
   bool glossy = roughness < SGB_GLOSSY_ROUGHNESS || metallic > 0.0;
-  bool specular = (params.flags & SGB_SG_DIRECT_FLAG_SPECULAR) != 0u && glossy;
-  bool rough_specular = !glossy;
-
-  vec3 f0 = mix(vec3(0.04), base, metallic);
+  px_specular = kSpecular && glossy;
+  px_rough_specular = !glossy;
+  px_f0 = mix(vec3(0.04), base, metallic);
   vec3 diffuse_albedo = (1.0 - metallic) * base * 0.31830989;
-  float alpha = max(roughness * roughness, 1e-3);
-  float ndf_sharpness = sg_clamp_sharpness(2.0 / (alpha * alpha));
+  px_alpha = max(roughness * roughness, 1e-3);
+  float ndf_sharpness = sg_clamp_sharpness(2.0 / (px_alpha * px_alpha));
   // Amplitude normalised so that the SG NDF's projected area is 1 over the hemisphere, as the GGX
   // NDF's is: 2 pi mu (1/l - (1 - e^-l)/l^2) = 1. The peak-matched 1 / (pi alpha^2) keeps only 57%
   // of the energy at alpha = 1 and 93% at alpha = 0.36; the two agree as alpha -> 0.
-  float ndf_amplitude = ndf_sharpness * ndf_sharpness / (6.2831853 * (ndf_sharpness + sg_expm1(-ndf_sharpness)));
-  vec3 warp_axis = sg_safe_normalize(2.0 * dot(v, n) * n - v, n);
-  float warp_sharpness = sg_clamp_sharpness(ndf_sharpness / (4.0 * n_dot_v));
+  px_ndf_amplitude = ndf_sharpness * ndf_sharpness / (6.2831853 * (ndf_sharpness + sg_expm1(-ndf_sharpness)));
+  px_warp_axis = sg_safe_normalize(2.0 * dot(v, n) * n - v, n);
+  px_warp_sharpness = sg_clamp_sharpness(ndf_sharpness / (4.0 * px_n_dot_v));
+  acc_diffuse = vec3(0.0);
+  acc_spec = vec3(0.0);
+  acc_rough = vec3(0.0);
 
-  float c = params.env.rotation_cos, s = params.env.rotation_sin;
-  uint row0 = st.indices.x * params.lobe_count, row1 = st.indices.y * params.lobe_count,
-       row2 = st.indices.z * params.lobe_count;
-  // Traced lobes (a sun; among the first 32, which the fit orders by energy): the sun-shadow
-  // pass's rays, one bit per lobe.
-  uint occluded = params.traced_sharpness > 0.0 ? imageLoad(sun_mask, pixel).x : 0u;
-  vec3 diffuse = vec3(0.0), spec = vec3(0.0), rough = vec3(0.0);
-  for (uint k = 0u; k < params.lobe_count; ++k) {
-    vec4 ls = lobes[k].axis_sharpness;
-    vec3 a = lobes[k].amplitude.rgb;
-    vec3 p = sgb_env_rotate(ls.xyz, c, -s);  // world axis: the lookup rotation (R_y(-a)) inverted
-    float lambda = sg_clamp_sharpness(ls.w);
-    // A lobe wholly below the horizon: its value above the horizon is at most a e^{-l (1 - cos b)},
-    // b its angle below, so above it adds at most 2 pi a e^{-l (1 - cos b)}, which is below e^-20
-    // of its energy 2 pi a / l when l (1 - cos b) > 20 + log l. Skipped in the accurate mode (the
-    // paper's single-SG cosine leaks such light, so its mode keeps every lobe).
-    float cn = dot(p, n);
-    if (accurate && cn < 0.0 && lambda * (1.0 - sqrt(max(1.0 - cn * cn, 0.0))) > 20.0 + log(max(lambda, 1.0))) continue;
+  // The bake's hemispheres face the vertex normals; the G-buffer's normal faces the camera: seen
+  // from the back, the pixel is unshadowed.
+  bool shadows = false;
+  if (kShadows) {
+    vec3 n_vertices = w0 * scene_vertex_normal(vertex_texels, st.x) + uv.x * scene_vertex_normal(vertex_texels, st.y) +
+                      uv.y * scene_vertex_normal(vertex_texels, st.z);
+    shadows = dot(n_vertices, n) > 0.0;
+  }
+  uint K = params.lobe_count;
+  uint row0 = st.x * K, row1 = st.y * K, row2 = st.z * K;
+  // The host orders the lobes by sharpness, sharpest first. Lobes [0, traced_count) are traced (a
+  // sun): the sun-shadow pass's rays, one bit per lobe; [traced_count, sharp_end) sharp: the
+  // interpolated signed angles turned into visible parts here; [sharp_end, K) broad: their diffuse
+  // visible parts per vertex (table x), interpolated.
+  uint occluded = params.traced_count > 0u ? imageLoad(sun_mask, pixel).x : 0u;
+  for (uint k = 0u; k < params.traced_count; ++k) {
+    float vis = ((occluded >> k) & 1u) != 0u ? 0.0 : 1.0;
+    add_lobe(k, vec2(vis), 0u);
+  }
+  for (uint k = params.traced_count; k < params.sharp_end; ++k) {
     vec2 ssdf = vec2(SGB_UNOCCLUDED);
-    if (k < 32u && params.traced_sharpness > 0.0 && lambda >= params.traced_sharpness)
-      ssdf = ((occluded >> k) & 1u) != 0u ? vec2(SGB_OCCLUDED) : vec2(SGB_UNOCCLUDED);
-    else if (shadows)
+    if (kShadows && shadows)
       ssdf = w0 * texelFetch(table, int(row0 + k)).xy + uv.x * texelFetch(table, int(row1 + k)).xy +
              uv.y * texelFetch(table, int(row2 + k)).xy;
-    // Diffuse: the product with the clamped cosine's SG fixes where Fresnel is taken and which
-    // lobe the shadow test integrates.
-    SgProduct dp = sg_product(p, lambda, n, SGB_COSINE_SG_SHARPNESS);
-    float cosine = accurate ? sg_clamped_cosine_accurate_at(SgCosineConstants(lobes[k].cosine0, lobes[k].cosine1), cn)
-                            : sg_clamped_cosine_paper(p, lambda, n);
-    // Broad lobes: the vertices' visible parts, interpolated (smooth where the lobe is broad);
-    // sharp ones: the interpolated signed angle turned into the visible part here.
-    float vis_d = lambda < SGB_BROAD_LOBE_SHARPNESS && ssdf.x < SGB_UNOCCLUDED ? clamp(ssdf.x, 0.0, 1.0)
-                                                                                : visible_part(dp.sharpness, ssdf.x);
-    vec3 h = sg_safe_normalize(v + dp.axis, n);
-    vec3 fresnel_d = schlick(vec3(0.04), clamp(dot(v, h), 0.0, 1.0));  // the dielectric layer's
-    diffuse += a * (vec3(1.0) - fresnel_d) * (cosine * vis_d);
-    if (rough_specular) {
-      // A rough lobe is smooth across the light lobe: the exact glTF specular D V F at the axis q
-      // of the lobe's product with the cosine, times the lobe's clamped-cosine integral.
-      float n_dot_q = dot(n, dp.axis);
-      if (n_dot_q > 0.0) {
-        float n_dot_h = clamp(dot(n, h), 0.0, 1.0);
-        float ggx = ggx_ndf(n_dot_h, alpha);
-        vec3 fresnel_r = schlick(f0, clamp(dot(v, h), 0.0, 1.0));
-        rough += a * fresnel_r * (ggx * smith_visibility(n_dot_q, n_dot_v, alpha) * cosine * vis_d);
-      }
+    add_lobe(k, ssdf, 1u);
+  }
+  for (uint k = params.sharp_end; k < K; ++k) {
+    vec2 vis = vec2(1.0, SGB_UNOCCLUDED);
+    if (kShadows && shadows) {
+      vis = w0 * texelFetch(table, int(row0 + k)).xy + uv.x * texelFetch(table, int(row1 + k)).xy +
+            uv.y * texelFetch(table, int(row2 + k)).xy;
+      vis.x = clamp(vis.x, 0.0, 1.0);
     }
-
-    if (specular) {
-      SgProduct sp = sg_product(warp_axis, warp_sharpness, p, lambda);
-      float n_dot_l = dot(n, sp.axis);
-      if (n_dot_l > 0.0) {
-        float inner = sg_inner_product(warp_axis, warp_sharpness, p, lambda);
-        float vis_s = visible_part(sp.sharpness, ssdf.y);
-        vec3 hs = sg_safe_normalize(v + sp.axis, n);
-        vec3 fresnel_s = schlick(f0, clamp(dot(v, hs), 0.0, 1.0));
-        spec += a * fresnel_s * (smith_visibility(n_dot_l, n_dot_v, alpha) * n_dot_l * ndf_amplitude * inner * vis_s);
-      }
-    }
+    add_lobe(k, vis, 2u);
   }
   float intensity = params.env.intensity;
-  diffuse *= diffuse_albedo * intensity;
-  spec = (spec + rough) * intensity;
+  vec3 diffuse = acc_diffuse * diffuse_albedo * intensity;
+  vec3 spec = (acc_spec + acc_rough) * intensity;
   imageStore(out_diffuse, pixel, vec4(diffuse, 1.0));
-  imageStore(out_spec_lobe, pixel, specular ? vec4(n, ndf_sharpness) : vec4(0.0));
-  imageStore(out_spec_color, pixel, specular ? vec4(f0, ndf_amplitude) : vec4(0.0));
+  imageStore(out_spec_lobe, pixel, px_specular ? vec4(n, ndf_sharpness) : vec4(0.0));
+  imageStore(out_spec_color, pixel, px_specular ? vec4(px_f0, px_ndf_amplitude) : vec4(0.0));
   imageStore(out_total, pixel, vec4(emission + diffuse + spec, 1.0));
 }

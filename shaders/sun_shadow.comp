@@ -13,7 +13,7 @@
 
 layout(local_size_x = SGB_SG_DIRECT_GROUP_X, local_size_y = SGB_SG_DIRECT_GROUP_Y) in;
 
-layout(std430, binding = SGB_SUN_SHADOW_BINDING_LOBES) readonly buffer Lobes { SgLightLobe lobes[]; };
+layout(std140, binding = SGB_SUN_SHADOW_BINDING_LOBES) uniform Lobes { SgLightLobe lobes[SGB_MAX_LIGHT_LOBES]; };
 layout(binding = SGB_SUN_SHADOW_BINDING_POSITION, rgba32f) uniform readonly image2D g_position;
 layout(binding = SGB_SUN_SHADOW_BINDING_GEOMETRIC, rgba32f) uniform readonly image2D g_geometric;
 layout(binding = SGB_SUN_SHADOW_BINDING_NODES) uniform usamplerBuffer bvh_node_texels;
@@ -30,7 +30,7 @@ void main() {
   vec4 ng_tri = imageLoad(g_geometric, pixel);
   uint tri = floatBitsToUint(ng_tri.w);
   uint occluded = 0u;
-  if (tri != SGB_BVH_INVALID && params.traced_sharpness > 0.0) {
+  if (tri != SGB_BVH_INVALID && params.traced_count > 0u) {
     vec3 x = imageLoad(g_position, pixel).xyz;
     vec3 ng = ng_tri.xyz;
     float c = params.env.rotation_cos, s = params.env.rotation_sin;
@@ -39,9 +39,9 @@ void main() {
     // (0.1 degrees apart under the park map), and one ray serves both.
     vec3 last_axis = vec3(0.0);
     bool last_hit = false;
-    for (uint k = 0u; k < min(params.lobe_count, 32u); ++k) {
+    // The traced lobes are the first traced_count (the host orders the lobes by sharpness).
+    for (uint k = 0u; k < params.traced_count; ++k) {
       vec4 ls = lobes[k].axis_sharpness;
-      if (ls.w < params.traced_sharpness) continue;
       vec3 p = sgb_env_rotate(ls.xyz, c, -s);  // world axis: the lookup rotation (R_y(-a)) inverted
       vec3 gap = p - last_axis;
       if (dot(gap, gap) * ls.w > 1.0) {

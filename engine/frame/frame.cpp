@@ -114,12 +114,23 @@ void FrameRenderer::set_light_lobes(std::span<const gpu::SgLightLobe> lobes) {
                                    "sharpness {} and amplitude ({}, {}, {})",
                                    k, lobes.size(), l.axis_sharpness.w, l.amplitude.x, l.amplitude.y, l.amplitude.z));
   }
-  // The accurate cosine's per-lobe constants, once here instead of once per pixel.
+  // Sharpest first (stable): the traced lobes (a sun) and the sharp ones are then prefixes, which
+  // the passes loop over separately from the broad ones. Axes unit and sharpness clamped here, and
+  // the accurate cosine's per-lobe constants, once instead of once per pixel.
   std::vector<gpu::SgLightLobe> prepared(lobes.begin(), lobes.end());
+  std::stable_sort(prepared.begin(), prepared.end(), [](const gpu::SgLightLobe& a, const gpu::SgLightLobe& b) {
+    return a.axis_sharpness.w > b.axis_sharpness.w;
+  });
+  lobe_sharpness_.clear();
   for (gpu::SgLightLobe& l : prepared) {
-    const gpu::SgCosineConstants k = gpu::sg_clamped_cosine_constants(l.axis_sharpness.w);
+    const float sharpness = gpu::sg_clamp_sharpness(l.axis_sharpness.w);
+    const glm::vec3 axis = gpu::sg_safe_normalize(glm::vec3(l.axis_sharpness), glm::vec3(0.0f, 0.0f, 1.0f));
+    l.axis_sharpness = glm::vec4(axis, sharpness);
+    l.amplitude.w = 20.0f + std::log(std::max(sharpness, 1.0f));
+    const gpu::SgCosineConstants k = gpu::sg_clamped_cosine_constants(sharpness);
     l.cosine0 = k.c0;
     l.cosine1 = k.c1;
+    lobe_sharpness_.push_back(sharpness);
   }
   // Padded to SGB_MAX_LIGHT_LOBES: the passes read the lobes as a uniform buffer of that size.
   if (prepared.size() > SGB_MAX_LIGHT_LOBES)
@@ -298,6 +309,11 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
     dp.specular = specular;
     dp.shadows = shadows;
     dp.traced_sharpness = s.traced_shadow_sharpness;
+    for (uint32_t k = 0; k < lobe_count_; ++k) {
+      if (k < 32 && s.traced_shadow_sharpness > 0.0f && lobe_sharpness_[k] >= s.traced_shadow_sharpness) dp.traced_count = k + 1;
+      if (lobe_sharpness_[k] >= SGB_BROAD_LOBE_SHARPNESS) dp.sharp_end = k + 1;
+    }
+    dp.sharp_end = std::max(dp.sharp_end, dp.traced_count);
     direct = passes::add_sg_direct_pass(g, {scene, lobes, table, table_texels, primary.position, primary.normal, primary.geometric,
                                             primary.barycentrics, primary.radiance},
                                         dp);

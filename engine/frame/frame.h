@@ -114,7 +114,7 @@ class FrameRenderer {
   const BvhStats* bvh_stats() const { return scene_ ? &bvh_stats_ : nullptr; }
   FrameResult render(const FrameSettings& settings);
 
-  // The environment as SG lobes (axes in the map's frame; frames apply the rotation; the cosine
+  // The environment as SG lobes (axes in the map's frame; frames apply the rotation; uploaded sharpest first; the cosine
   // constants are computed here, whatever the caller put there). Replaces any previous set.
   // Throws sgb::InputError for no lobes or non-finite values.
   void set_light_lobes(std::span<const gpu::SgLightLobe> lobes);
@@ -146,6 +146,7 @@ class FrameRenderer {
   uint32_t vertex_count_ = 0;
   bool any_glossy_ = false;
   std::unique_ptr<passes::PersistentBuffer> lobes_;
+  std::vector<float> lobe_sharpness_;  // the uploaded lobes' (sorted, sharpest first)
   uint32_t lobe_count_ = 0;
   std::unique_ptr<passes::PersistentBuffer> vis_mean_, vis_basis_, vis_coefficients_, dummy_;
   std::unique_ptr<passes::PersistentBuffer> map_mean_, map_basis_, map_coefficients_;

@@ -69,19 +69,25 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
   push.height = p.height;
   push.lobe_count = p.lobe_count;
   push.traced_sharpness = p.traced_sharpness;
+  push.traced_count = p.traced_count;
+  push.sharp_end = p.sharp_end;
+  if (p.traced_count > 32 || p.traced_count > p.sharp_end || p.sharp_end > p.lobe_count)
+    throw Error(fmt::format("sg-direct: lobe ranges traced {} / sharp {} / all {} are out of order", p.traced_count,
+                            p.sharp_end, p.lobe_count));
   push.flags = uint32_t(p.cosine) | (shadows ? SGB_SG_DIRECT_FLAG_SHADOWS : 0u) | (p.specular ? SGB_SG_DIRECT_FLAG_SPECULAR : 0u);
+  const vk::Specialization spec{push.flags};
 
   // sun-shadow: the traced lobes' shadow rays into a bit mask (all zero without traced lobes).
   ImageHandle sun_mask;
   g.add_pass("sun-shadow", [&](PassBuilder& b) {
-    BufferHandle lobes = b.read(in.lobes);
+    BufferHandle lobes = b.read(in.lobes, Access::UniformRead);
     b.read(in.scene.bvh.nodes, Access::SampledRead);
     b.read(in.scene.bvh.triangles, Access::SampledRead);
     ImageHandle position = b.read(in.position), geometric = b.read(in.geometric);
     sun_mask = b.write(b.create("sun-shadow-mask", ImageDesc{p.width, p.height, ImageFormat::R32UI}));
     return [=, mask = sun_mask, nodes = in.scene.bvh.node_texels, tris = in.scene.bvh.triangle_texels](PassContext& ctx) {
       static const vk::BindingDecl bindings[] = {
-          {SGB_SUN_SHADOW_BINDING_LOBES, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
+          {SGB_SUN_SHADOW_BINDING_LOBES, VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER},
           {SGB_SUN_SHADOW_BINDING_POSITION, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_SUN_SHADOW_BINDING_GEOMETRIC, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_SUN_SHADOW_BINDING_NODES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
@@ -90,7 +96,7 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
       };
       vk::ComputePipeline& pipeline = ctx.pipeline("sun_shadow", bindings, sizeof(gpu::SgDirectParams));
       ctx.bind(pipeline, vk::DescriptorWriter()
-                             .storage_buffer(SGB_SUN_SHADOW_BINDING_LOBES, ctx.buffer(lobes))
+                             .uniform_buffer(SGB_SUN_SHADOW_BINDING_LOBES, ctx.buffer(lobes))
                              .storage_image(SGB_SUN_SHADOW_BINDING_POSITION, ctx.view(position))
                              .storage_image(SGB_SUN_SHADOW_BINDING_GEOMETRIC, ctx.view(geometric))
                              .uniform_texel_buffer(SGB_SUN_SHADOW_BINDING_NODES, nodes)
@@ -104,8 +110,10 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
 
   SgDirectOutputs out;
   g.add_pass("sg-direct", [&](PassBuilder& b) {
-    BufferHandle vertices = b.read(in.scene.vertices), triangles = b.read(in.scene.triangles),
-                 materials = b.read(in.scene.materials), lobes = b.read(in.lobes, Access::UniformRead);
+    b.read(in.scene.vertices, Access::SampledRead);
+    b.read(in.scene.triangles, Access::SampledRead);
+    b.read(in.scene.materials, Access::SampledRead);
+    BufferHandle lobes = b.read(in.lobes, Access::UniformRead);
     b.read(in.table, Access::SampledRead);
     ImageHandle mask = b.read(sun_mask);
     ImageHandle position = b.read(in.position), normal = b.read(in.normal), geometric = b.read(in.geometric),
@@ -115,11 +123,11 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
     out.spec_lobe = b.write(b.create("direct-spec-lobe", desc));
     out.spec_color = b.write(b.create("direct-spec-color", desc));
     out.total = b.write(b.create("direct-radiance", desc));
-    return [=, o = out, table = in.table_texels](PassContext& ctx) {
+    return [=, o = out, table = in.table_texels, scene = in.scene](PassContext& ctx) {
       static const vk::BindingDecl bindings[] = {
-          {SGB_SG_DIRECT_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_SG_DIRECT_BINDING_TRIANGLES, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_SG_DIRECT_BINDING_MATERIALS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
+          {SGB_SG_DIRECT_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_SG_DIRECT_BINDING_TRIANGLES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_SG_DIRECT_BINDING_MATERIALS, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_SG_DIRECT_BINDING_LOBES, VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER},
           {SGB_SG_DIRECT_BINDING_TABLE, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_SG_DIRECT_BINDING_POSITION, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
@@ -133,11 +141,11 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
           {SGB_SG_DIRECT_BINDING_TOTAL, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_SG_DIRECT_BINDING_SUN_MASK, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
       };
-      vk::ComputePipeline& pipeline = ctx.pipeline("sg_direct", bindings, sizeof(gpu::SgDirectParams));
+      vk::ComputePipeline& pipeline = ctx.pipeline("sg_direct", bindings, sizeof(gpu::SgDirectParams), spec);
       ctx.bind(pipeline, vk::DescriptorWriter()
-                             .storage_buffer(SGB_SG_DIRECT_BINDING_VERTICES, ctx.buffer(vertices))
-                             .storage_buffer(SGB_SG_DIRECT_BINDING_TRIANGLES, ctx.buffer(triangles))
-                             .storage_buffer(SGB_SG_DIRECT_BINDING_MATERIALS, ctx.buffer(materials))
+                             .uniform_texel_buffer(SGB_SG_DIRECT_BINDING_VERTICES, scene.vertex_texels)
+                             .uniform_texel_buffer(SGB_SG_DIRECT_BINDING_TRIANGLES, scene.triangle_texels)
+                             .uniform_texel_buffer(SGB_SG_DIRECT_BINDING_MATERIALS, scene.material_texels)
                              .uniform_buffer(SGB_SG_DIRECT_BINDING_LOBES, ctx.buffer(lobes))
                              .uniform_texel_buffer(SGB_SG_DIRECT_BINDING_TABLE, table)
                              .storage_image(SGB_SG_DIRECT_BINDING_POSITION, ctx.view(position))

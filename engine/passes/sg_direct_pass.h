@@ -65,6 +65,11 @@ struct SgDirectParams {
   bool specular = true;
   bool shadows = true;   // `table` holds the bake's SSDF; false: every lobe unshadowed
   float traced_sharpness = 0.0f;  // > 0: lobes at least this sharp are shadowed by a ray per pixel (BVH)
+  // The lobes ordered by sharpness, sharpest first (FrameRenderer::set_light_lobes): the first
+  // traced_count (at most 32) are traced, those before sharp_end have sharpness >=
+  // SGB_BROAD_LOBE_SHARPNESS, the rest are broad.
+  uint32_t traced_count = 0;
+  uint32_t sharp_end = 0;
 };
 
 struct SgDirectOutputs {

@@ -25,6 +25,7 @@
 #define SGB_VERTEX_VISIBILITY_GROUP 64
 
 // Cosine modes (SgDirectParams::flags bits 0-1).
+// sg-direct takes these flags as its specialization constant 0 (the variant is compiled in).
 #define SGB_COSINE_PAPER 0u     // the clamped cosine as one SG (lambda 2.133, mu 1.17): leaks below the horizon
 #define SGB_COSINE_ACCURATE 1u  // sg_clamped_cosine_accurate: no leak
 #define SGB_SG_DIRECT_FLAG_COSINE_MASK 3u
@@ -89,7 +90,7 @@ SGB_GPU_BEGIN
 
 struct SgLightLobe {
   vec4 axis_sharpness;  // xyz unit axis, w sharpness
-  vec4 amplitude;       // rgb radiance at the axis, a: 0
+  vec4 amplitude;       // rgb radiance at the axis, a: 20 + log(max(sharpness, 1)) (the accurate mode's skip test; FrameRenderer::set_light_lobes)
   vec4 cosine0;         // sg_clamped_cosine_constants(sharpness): filled by FrameRenderer::set_light_lobes
   vec4 cosine1;
 };
@@ -114,8 +115,8 @@ struct SgDirectParams {
   uint lobe_count;
   uint flags;               // cosine mode | SHADOWS | SPECULAR
   float traced_sharpness;   // lobes at least this sharp get a shadow ray toward their axis instead of the bake's visibility; 0: none
-  uint pad0;
-  uint pad1;
+  uint traced_count;        // the lobes are ordered by sharpness, sharpest first: [0, traced_count) are traced (at most 32)
+  uint sharp_end;           // [traced_count, sharp_end): sharpness >= SGB_BROAD_LOBE_SHARPNESS; the rest are broad
   uint pad2;
 };
 SGB_GPU_END
