@@ -7,14 +7,14 @@
 #include "shared/gbuffer.h"
 #include "lib/camera.glsl"
 #include "lib/environment.glsl"
+#include "lib/scene_texels.glsl"
 
 layout(local_size_x = SGB_GBUFFER_GROUP_X, local_size_y = SGB_GBUFFER_GROUP_Y) in;
 
 layout(binding = SGB_GBUFFER_BINDING_NODES) uniform usamplerBuffer bvh_node_texels;
 layout(binding = SGB_GBUFFER_BINDING_TRIANGLES) uniform samplerBuffer bvh_triangle_texels;
-layout(std430, binding = SGB_GBUFFER_BINDING_VERTICES) readonly buffer Vertices { SceneVertex vertices[]; };
-layout(std430, binding = SGB_GBUFFER_BINDING_INDICES) readonly buffer Indices { SceneTriangle scene_triangles[]; };
-layout(std430, binding = SGB_GBUFFER_BINDING_MATERIALS) readonly buffer Materials { SceneMaterial materials[]; };
+layout(binding = SGB_GBUFFER_BINDING_VERTICES) uniform samplerBuffer vertex_texels;
+layout(binding = SGB_GBUFFER_BINDING_INDICES) uniform usamplerBuffer triangle_texels;
 layout(std430, binding = SGB_GBUFFER_BINDING_ENV) readonly buffer EnvTexels { float env_texels[]; };
 layout(binding = SGB_GBUFFER_BINDING_POSITION, rgba32f) uniform writeonly image2D g_position;
 layout(binding = SGB_GBUFFER_BINDING_NORMAL, rgba32f) uniform writeonly image2D g_normal;
@@ -50,14 +50,16 @@ void main() {
     imageStore(g_geometric, ivec2(pixel), vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID)));
     imageStore(g_bary, ivec2(pixel), vec4(0.0));
   } else {
-    SceneTriangle st = scene_triangles[tri];
-    SceneVertex a = vertices[st.indices.x], b = vertices[st.indices.y], c = vertices[st.indices.z];
+    uvec4 st = scene_triangle(triangle_texels, tri);
+    vec3 pa = scene_vertex_position(vertex_texels, st.x), pb = scene_vertex_position(vertex_texels, st.y),
+         pc = scene_vertex_position(vertex_texels, st.z);
     float w = 1.0 - uv.x - uv.y;
     // Interpolated, not eye + t d: the position lies on the triangle to float precision, which
     // is what rays leaving the surface need.
-    vec3 p = w * a.position.xyz + uv.x * b.position.xyz + uv.y * c.position.xyz;
-    vec3 ng = normalize(cross(b.position.xyz - a.position.xyz, c.position.xyz - a.position.xyz));
-    vec3 ns = w * a.normal.xyz + uv.x * b.normal.xyz + uv.y * c.normal.xyz;
+    vec3 p = w * pa + uv.x * pb + uv.y * pc;
+    vec3 ng = normalize(cross(pb - pa, pc - pa));
+    vec3 ns = w * scene_vertex_normal(vertex_texels, st.x) + uv.x * scene_vertex_normal(vertex_texels, st.y) +
+              uv.y * scene_vertex_normal(vertex_texels, st.z);
     float ns_len = length(ns);
     ns = ns_len > 0.0 ? ns / ns_len : ng;
     if (dot(ng, d) > 0.0) {
@@ -66,7 +68,7 @@ void main() {
     }
     imageStore(out_radiance, ivec2(pixel), vec4(0.0, 0.0, 0.0, 1.0));
     imageStore(g_position, ivec2(pixel), vec4(p, dot(p - params.camera.eye.xyz, params.camera.forward.xyz)));
-    imageStore(g_normal, ivec2(pixel), vec4(ns, uintBitsToFloat(st.indices.w)));
+    imageStore(g_normal, ivec2(pixel), vec4(ns, uintBitsToFloat(st.w)));
     imageStore(g_geometric, ivec2(pixel), vec4(ng, uintBitsToFloat(tri)));
     imageStore(g_bary, ivec2(pixel), vec4(uv, 0.0, 0.0));
   }

@@ -229,14 +229,12 @@ void main() {
       float ndc_x = dot(dir, right) / (z * right2), ndc_y = -dot(dir, up) / (z * up2);
       ivec2 q = ivec2(floor((vec2(ndc_x, ndc_y) * 0.5 + 0.5) * vec2(params.width, params.height)));
       if (q.x >= 0 && q.y >= 0 && q.x < int(params.width) && q.y < int(params.height)) {
-        vec4 qg = imageLoad(g_geometric, q);
-        if (floatBitsToUint(qg.w) != SGB_BVH_INVALID) {
-          vec3 pk = imageLoad(g_position, q).xyz;
-          vec3 nk = imageLoad(g_normal, q).xyz;
-          if (length(pk - xk) <= params.depth_tolerance * d + 1e-4 && dot(nk, x - pk) > 0.0) {
-            found = true;
-            radiance = imageLoad(direct_diffuse, q).rgb;
-          }
+        // The G-buffer's position holds the view depth in w, 0 where nothing was hit.
+        vec4 pk = imageLoad(g_position, q);
+        if (pk.w > 0.0 && length(pk.xyz - xk) <= params.depth_tolerance * d + 1e-4 &&
+            dot(imageLoad(g_normal, q).xyz, x - pk.xyz) > 0.0) {
+          found = true;
+          radiance = imageLoad(direct_diffuse, q).rgb;
         }
       }
     }

@@ -38,9 +38,8 @@ GBufferOutputs add_gbuffer_pass(Graph& g, const GBufferInputs& in, const GBuffer
   g.add_pass("gbuffer", [&](PassBuilder& b) {
     b.read(in.scene.bvh.nodes, Access::SampledRead);
     b.read(in.scene.bvh.triangles, Access::SampledRead);
-    BufferHandle vertices = b.read(in.scene.vertices);
-    BufferHandle triangles = b.read(in.scene.triangles);
-    BufferHandle materials = b.read(in.scene.materials);
+    b.read(in.scene.vertices, Access::SampledRead);
+    b.read(in.scene.triangles, Access::SampledRead);
     BufferHandle env = b.read(in.env_texels);
     const ImageDesc attribute{p.width, p.height, ImageFormat::RGBA32F};
     out.position = b.write(b.create("gbuffer-position", attribute));
@@ -50,13 +49,12 @@ GBufferOutputs add_gbuffer_pass(Graph& g, const GBufferInputs& in, const GBuffer
     out.radiance = b.write(b.create("radiance", ImageDesc{p.width, p.height, ImageFormat::RGBA32F}));
     return [=, position = out.position, normal = out.normal, geometric = out.geometric, bary = out.barycentrics,
             radiance = out.radiance, nodes = in.scene.bvh.node_texels,
-            tris = in.scene.bvh.triangle_texels](PassContext& ctx) {
+            tris = in.scene.bvh.triangle_texels, scene = in.scene](PassContext& ctx) {
       static const vk::BindingDecl bindings[] = {
           {SGB_GBUFFER_BINDING_NODES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_GBUFFER_BINDING_TRIANGLES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
-          {SGB_GBUFFER_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_GBUFFER_BINDING_INDICES, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_GBUFFER_BINDING_MATERIALS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
+          {SGB_GBUFFER_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_GBUFFER_BINDING_INDICES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_GBUFFER_BINDING_ENV, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
           {SGB_GBUFFER_BINDING_RADIANCE, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_GBUFFER_BINDING_POSITION, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
@@ -68,9 +66,8 @@ GBufferOutputs add_gbuffer_pass(Graph& g, const GBufferInputs& in, const GBuffer
       ctx.bind(pipeline, vk::DescriptorWriter()
                              .uniform_texel_buffer(SGB_GBUFFER_BINDING_NODES, nodes)
                              .uniform_texel_buffer(SGB_GBUFFER_BINDING_TRIANGLES, tris)
-                             .storage_buffer(SGB_GBUFFER_BINDING_VERTICES, ctx.buffer(vertices))
-                             .storage_buffer(SGB_GBUFFER_BINDING_INDICES, ctx.buffer(triangles))
-                             .storage_buffer(SGB_GBUFFER_BINDING_MATERIALS, ctx.buffer(materials))
+                             .uniform_texel_buffer(SGB_GBUFFER_BINDING_VERTICES, scene.vertex_texels)
+                             .uniform_texel_buffer(SGB_GBUFFER_BINDING_INDICES, scene.triangle_texels)
                              .storage_buffer(SGB_GBUFFER_BINDING_ENV, ctx.buffer(env))
                              .storage_image(SGB_GBUFFER_BINDING_RADIANCE, ctx.view(radiance))
                              .storage_image(SGB_GBUFFER_BINDING_POSITION, ctx.view(position))

@@ -11,9 +11,9 @@
 #define SGB_GBUFFER_GROUP_Y 8
 #define SGB_GBUFFER_BINDING_NODES 0      // usamplerBuffer, BVH nodes
 #define SGB_GBUFFER_BINDING_TRIANGLES 1  // samplerBuffer, BVH triangles
-#define SGB_GBUFFER_BINDING_VERTICES 2   // storage buffer of SceneVertex, read
-#define SGB_GBUFFER_BINDING_INDICES 3    // storage buffer of SceneTriangle, read
-#define SGB_GBUFFER_BINDING_MATERIALS 4  // storage buffer of SceneMaterial, read
+#define SGB_GBUFFER_BINDING_VERTICES 2   // RGBA32F uniform texel buffer of SceneVertex (2 texels each), read
+#define SGB_GBUFFER_BINDING_INDICES 3    // RGBA32UI uniform texel buffer of SceneTriangle, read
+// (binding 4 is free: the G-buffer keeps the material index, not the material)
 #define SGB_GBUFFER_BINDING_ENV 5        // storage buffer of RGB float environment texels, read
 #define SGB_GBUFFER_BINDING_RADIANCE 6   // rgba32f storage image, written
 // The G-buffer itself: one rgba32f storage image per attribute, written; each later pass binds
