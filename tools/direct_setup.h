@@ -1,5 +1,5 @@
 #pragma once
-// What `render` and `time` share for the SG direct frame (issue 6): the flags (--mode, --lobes,
+// What `render` and `time` share for the shaded frame (issues 6 and 7): the flags (--mode, --lobes,
 // --cosine, --specular, --bake*, --env-cache), their checks before any work, and the set-up of a
 // FrameRenderer: the environment fitted as SG lobes (cached) and the bake's visibility (loaded
 // from the bake cache or baked into it, with a progress line).
@@ -18,8 +18,9 @@
 namespace sgb::tools {
 
 struct DirectFlags {
-  std::string mode = "direct";      // direct | gbuffer | indirect | combined (the last two: issue 7, in progress)
+  std::string mode = "combined";    // combined (direct + indirect) | direct | indirect | gbuffer
   uint32_t samples = 16;
+  std::string hemisphere = "cosine";  // cosine | uniform (the indirect samples' distribution)
   std::string fallback = "on";      // on | off (paper mode)
   bool trace_all = false;
   std::string interpolation = "fast";  // fast | exact
@@ -35,11 +36,16 @@ struct DirectFlags {
 
 inline void add_direct_flags(CLI::App& app, DirectFlags& f) {
   app.add_option("--mode", f.mode,
-                 "direct: SG direct light; gbuffer: the unshaded G-buffer (radiance 0 on geometry); indirect, "
-                 "combined: one-bounce indirect light alone or direct + indirect (in progress: paper mode only)")
+                 "combined: SG direct light plus one-bounce indirect light; direct: SG direct light only; indirect: "
+                 "the one-bounce indirect light alone; gbuffer: the unshaded G-buffer (radiance 0 on geometry)")
       ->check(CLI::IsMember({"direct", "gbuffer", "indirect", "combined"}))
       ->capture_default_str();
   app.add_option("--samples", f.samples, "indirect samples per pixel N_s")->check(CLI::Range(1u, 4096u))->capture_default_str();
+  app.add_option("--hemisphere", f.hemisphere,
+                 "indirect sample directions: cosine (cosine-weighted, stratified) or uniform (the paper's choice; "
+                 "noisier)")
+      ->check(CLI::IsMember({"cosine", "uniform"}))
+      ->capture_default_str();
   app.add_option("--fallback", f.fallback,
                  "indirect samples the screen lacks: on (traced and shaded in object space) or off (dropped: paper mode)")
       ->check(CLI::IsMember({"on", "off"}))
@@ -50,7 +56,7 @@ inline void add_direct_flags(CLI::App& app, DirectFlags& f) {
       ->check(CLI::IsMember({"fast", "exact"}))
       ->capture_default_str();
   app.add_flag("--trace-all", f.trace_all, "indirect: every sample's hit from the BVH instead of the distance maps (a check)");
-  app.add_option("--lobes", f.lobes, "environment SG lobes K (--mode direct)")->check(CLI::Range(1u, 1024u))->capture_default_str();
+  app.add_option("--lobes", f.lobes, "environment SG lobes K")->check(CLI::Range(1u, 1024u))->capture_default_str();
   app.add_option("--cosine", f.cosine,
                  "clamped cosine: paper (one SG, Wang et al.; leaks light from below the horizon) or accurate")
       ->check(CLI::IsMember({"paper", "accurate"}))
@@ -66,7 +72,7 @@ inline void add_direct_flags(CLI::App& app, DirectFlags& f) {
       ->capture_default_str();
   app.add_option("--bake", f.bake_mode,
                  "on: load the scene's bake from the cache, baking it when missing; off: never (direct light "
-                 "unshadowed); auto: when a pass reads it (--mode direct)")
+                 "unshadowed); auto: when a pass reads it (--mode direct, indirect or combined)")
       ->check(CLI::IsMember({"auto", "on", "off"}))
       ->capture_default_str();
   app.add_option("--bake-cache", f.bake_cache, "bake cache folder (the one `bake --cache` fills)")->capture_default_str();
@@ -142,9 +148,20 @@ inline void apply_direct(const DirectSetup& d, const DirectFlags& f, FrameSettin
   s.fallback = f.fallback == "on";
   s.trace_all = f.trace_all;
   s.exact_interpolation = f.interpolation == "exact";
+  s.uniform_hemisphere = f.hemisphere == "uniform";
   s.cosine = f.cosine == "paper" ? passes::CosineMode::Paper : passes::CosineMode::Accurate;
   if (f.specular != "auto") s.specular = f.specular == "on";
   if (f.sun_shadows == "traced") s.traced_shadow_sharpness = kTracedSunSharpness;
+}
+
+// One line for the tools' headers: the mode and the settings that shape it.
+inline std::string mode_summary(const DirectSetup& d, const DirectFlags& f) {
+  if (!d.direct) return "gbuffer";
+  std::string line = fmt::format("{} (K {}, cosine {}, sun shadows {}", f.mode, f.lobes, f.cosine, f.sun_shadows);
+  if (d.indirect)
+    line += fmt::format("; N_s {} {}, {} interpolation, fallback {}{}", f.samples, f.hemisphere, f.interpolation, f.fallback,
+                        f.trace_all ? ", every sample traced" : "");
+  return line + ")";
 }
 
 }  // namespace sgb::tools

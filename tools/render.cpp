@@ -3,11 +3,13 @@
 // geometry, the EXR also holds the G-buffer as AOV layers (P, N, Ng, Z, albedo, triangle_id,
 // material_id, bary) unless --no-aovs is given.
 //
-// Modes: --mode direct (the default with geometry) shades the G-buffer with SG direct light
-// (issue 6): the environment fitted as --lobes K SGs (engine/lighting/env_sg.h, cached next to
-// the bake cache), the glTF BRDF as SGs, shadows from the bake's visibility; --mode gbuffer keeps
-// the unshaded G-buffer (radiance 0 on geometry). The EXR then also holds the direct pass's
-// layers (diffuse, specLobe, specColor).
+// Modes: --mode combined (the default with geometry) shades the G-buffer with SG direct light
+// (issue 6: the environment fitted as --lobes K SGs, engine/lighting/env_sg.h, cached next to the
+// bake cache; the glTF BRDF as SGs; shadows from the bake's visibility) plus one bounce of indirect
+// light (issue 7: the indirect-gather pass through the bake's distance maps); --mode direct and
+// --mode indirect render either part alone; --mode gbuffer keeps the unshaded G-buffer (radiance 0
+// on geometry). The EXR then also holds the passes' layers (diffuse, specLobe, specColor; direct,
+// indirect, fallback).
 //
 // The bake (bake/bake_service.h): with --bake on, render loads the scene's bake from the cache
 // that `bake` fills (the same folder by default, --bake-cache), and bakes and stores it there when

@@ -86,7 +86,7 @@ int main(int argc, char** argv) {
 
     fmt::print("time: scene '{}' {}x{} on {} ({}), {} warm-up + {} timed frames, mode {}\n", loaded.manifest.name,
                settings.width, settings.height, context.device_info().name, vk::to_string(context.device_info().type), warmup,
-               frames, setup.direct ? fmt::format("direct (K {}, cosine {})", direct_flags.lobes, direct_flags.cosine) : "gbuffer");
+               frames, mode_summary(setup, direct_flags));
     fmt::print("{:<24} {:>10} {:>10} {:>10} {:>10} {:>10}\n", "pass", "gpu med ms", "gpu min", "gpu max", "cpu med ms", "fps");
     nlohmann::json j;
     j["scene"] = loaded.manifest.name;
@@ -95,7 +95,7 @@ int main(int argc, char** argv) {
     j["device"] = context.device_info().name;
     j["frames"] = frames;
     j["warmup"] = warmup;
-    j["mode"] = setup.direct ? "direct" : "gbuffer";
+    j["mode"] = setup.direct ? direct_flags.mode : "gbuffer";
     for (const std::string& name : order) {
       Stats g = stats_of(gpu[name]), c = stats_of(cpu[name]);
       double fps = g.median > 0 ? 1000.0 / g.median : 0.0;

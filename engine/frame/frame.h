@@ -28,7 +28,7 @@ namespace sgb {
 
 // What the frame shades on geometry: nothing (the G-buffer's black, issue 3) or SG direct light
 // (issue 6: set_light_lobes first; shadows need set_visibility).
-// Indirect and Combined (issue 7, in progress) also need set_distance_maps: the radiance is then
+// Indirect and Combined (issue 7) also need set_distance_maps: the radiance is then
 // the one-bounce indirect light alone, or direct + indirect.
 enum class Shading { None, Direct, Indirect, Combined };
 

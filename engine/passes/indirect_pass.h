@@ -1,8 +1,9 @@
 #pragma once
-// The indirect gather pass (issue 7, in progress; layout and method in shaders/shared/indirect.h):
-// one-bounce indirect light through the bake's PCA distance maps and screen-space lookups, and
-// direct + indirect: cosine-weighted diffuse sampling, the fast or the exact variant, screen-space
-// lookups and the object-space fallback (no specular sampling yet).
+// The indirect gather pass (issue 7; layout and method in shaders/shared/indirect.h): one-bounce
+// indirect light through the bake's PCA distance maps and screen-space lookups, and direct +
+// indirect: stratified cosine-weighted (or uniform) sampling, the glossy materials' SG lobe by vMF
+// sampling, the fast or the exact variant, screen-space lookups and the object-space fallback. The
+// variant is a specialization of the pipeline.
 #include <cstdint>
 
 #include "graph/render_graph.h"

@@ -801,12 +801,12 @@ TEST(BakeTool, BadInputExitsWith2AndWritesNothing) {
 namespace sgb {
 namespace {
 
-// render --mode direct (the default): SG direct light with the bake's shadows, the direct pass's
-// layers and header; --bake off renders unshadowed; bad direct settings stop before any output.
+// render --mode direct: SG direct light with the bake's shadows, the direct pass's layers and
+// header; --bake off renders unshadowed; bad direct settings stop before any output.
 TEST(RenderTool, DirectModeShadesWithTheBakeAndWritesItsLayers) {
   const std::string dir = bake_dir("direct");
   const std::string base = kRender + " --scene " + std::string(SGB_SCENES_DIR) +
-                           "/bunny.json --width 32 --height 32 --bake-resolution 8 --bake-terms 4 --lobes 8 --env-cache " +
+                           "/bunny.json --mode direct --width 32 --height 32 --bake-resolution 8 --bake-terms 4 --lobes 8 --env-cache " +
                            dir + "/env --bake-cache " + dir + "/cache";
   const std::string out = dir + "/direct.exr";
   ToolRun r = run(base + " --out " + out);
@@ -845,18 +845,22 @@ TEST(RenderTool, DirectModeShadesWithTheBakeAndWritesItsLayers) {
   }
 }
 
-// render --mode combined: direct + indirect, with the indirect pass's layers; R G B is their sum.
-// --mode indirect cannot run without the bake.
+// render --mode combined (the default): direct + indirect, with the indirect pass's layers; R G B
+// is their sum. Uniform hemisphere sampling estimates the same image; --mode indirect cannot run
+// without the bake.
 TEST(RenderTool, CombinedModeAddsTheIndirectLayers) {
   const std::string dir = bake_dir("combined");
   const std::string base = kRender + " --scene " + std::string(SGB_SCENES_DIR) +
-                           "/bunny.json --width 24 --height 24 --bake-resolution 8 --bake-terms 4 --lobes 8 --samples 4 "
+                           "/bunny.json --width 24 --height 24 --bake-resolution 8 --bake-terms 4 --lobes 8 "
                            "--env-cache " + dir + "/env --bake-cache " + dir + "/cache";
   const std::string out = dir + "/combined.exr";
-  ToolRun r = run(base + " --mode combined --out " + out);
+  ToolRun r = run(base + " --samples 4 --out " + out);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_TRUE(contains(r.output, "indirect: 4 samples per pixel")) << r.output;
   ExrContents exr = read_exr(out);
+  std::map<std::string, std::string> meta;
+  for (const ImageAttribute& a : exr.metadata) meta[a.name] = a.type == ImageAttribute::Type::String ? a.s : std::to_string(a.i);
+  EXPECT_EQ(meta["sgbounce:mode"], "combined") << "combined is the default mode";
   const auto channel = [&](const char* name) {
     const auto it = std::find(exr.channel_names.begin(), exr.channel_names.end(), name);
     EXPECT_NE(it, exr.channel_names.end()) << name;
@@ -869,7 +873,24 @@ TEST(RenderTool, CombinedModeAddsTheIndirectLayers) {
       EXPECT_GE(exr.image.at(x, y, f), 0.0f);
       EXPECT_LE(exr.image.at(x, y, f), 1.0f);
     }
+  // Uniform sampling: the same indirect light on average (64 samples, the image's mean), noisier.
+  const std::string cos_out = dir + "/cos.exr", uni_out = dir + "/uniform.exr";
+  ToolRun c = run(base + " --mode indirect --samples 64 --out " + cos_out);
+  ToolRun u = run(base + " --mode indirect --samples 64 --hemisphere uniform --out " + uni_out);
+  ASSERT_EQ(c.exit_code, 0) << c.output;
+  ASSERT_EQ(u.exit_code, 0) << u.output;
+  ExrContents ce = read_exr(cos_out), ue = read_exr(uni_out);
+  double sum_cos = 0.0, sum_uni = 0.0;
+  for (uint32_t y = 0; y < 24; ++y)
+    for (uint32_t x = 0; x < 24; ++x) {
+      sum_cos += ce.image.at(x, y, 1);
+      sum_uni += ue.image.at(x, y, 1);
+    }
+  EXPECT_GT(sum_cos, 0.0);
+  EXPECT_NEAR(sum_uni / sum_cos, 1.0, 0.1) << "uniform and cosine sampling estimate the same indirect light";
   const std::string never = dir + "/never.exr";
+  ToolRun bad_h = run(base + " --hemisphere sphere --out " + never);
+  EXPECT_EQ(bad_h.exit_code, 2) << bad_h.output;
   ToolRun bad = run(base + " --mode indirect --bake off --out " + never);
   EXPECT_EQ(bad.exit_code, 2) << bad.output;
   EXPECT_TRUE(contains(bad.output, "--bake off")) << bad.output;

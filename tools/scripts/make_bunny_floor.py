@@ -1,0 +1,234 @@
+#!/usr/bin/env python3
+"""Writes scenes/bunny_floor.glb: scenes/bunny_low.glb with a green floor under the bunny.
+
+The bunny (its mesh, material and node) is copied unchanged; the script adds one square floor of
+two triangles facing +Y, with normals and its own material (the paper scene's green floor: base
+colour (0.1, 0.6, 0.1), roughness 0.9, metallic 0), so that indirect light from the floor reaches
+the bunny. The floor sits just under the bunny's lowest point and is 4x the bunny's footprint wide,
+centred under it; both come from the bunny's world-space bounds: the POSITION accessors' min/max
+boxes taken through each node's world transform (the 8 corners of each box, so a rotated node gives
+a conservative box). The output is deterministic: rerunning the script rewrites the same bytes.
+
+Usage: tools/scripts/make_bunny_floor.py [--input scenes/bunny_low.glb] [--output scenes/bunny_floor.glb]
+Standard library only (json, struct).
+"""
+import argparse
+import json
+import math
+import os
+import struct
+import sys
+
+GLB_MAGIC = b"glTF"
+CHUNK_JSON = 0x4E4F534A
+CHUNK_BIN = 0x004E4942
+FLOAT = 5126
+UNSIGNED_INT = 5125
+ARRAY_BUFFER = 34962
+ELEMENT_ARRAY_BUFFER = 34963
+TRIANGLES = 4
+
+FLOOR_BASE_COLOR = [0.1, 0.6, 0.1, 1.0]
+FLOOR_ROUGHNESS = 0.9
+FLOOR_METALLIC = 0.0
+FLOOR_WIDTH_FACTOR = 4.0  # floor side / the bunny's larger horizontal extent
+# The floor lies this share of the bunny's height below its lowest point: close enough to read as
+# contact, far enough that no bunny triangle at the lowest point is coplanar with the floor.
+FLOOR_GAP_FACTOR = 1e-3
+
+
+class InputError(Exception):
+    pass
+
+
+def read_glb(path):
+    with open(path, "rb") as f:
+        data = f.read()
+    if len(data) < 12:
+        raise InputError(f"{path}: {len(data)} bytes, too short for a GLB header (12 bytes)")
+    magic, version, length = struct.unpack_from("<4sII", data, 0)
+    if magic != GLB_MAGIC or version != 2:
+        raise InputError(f"{path}: not a glTF 2.0 binary (magic {magic!r}, version {version})")
+    if length != len(data):
+        raise InputError(f"{path}: header says {length} bytes, the file has {len(data)}")
+    doc, bin_chunk, offset = None, b"", 12
+    while offset < len(data):
+        if offset + 8 > len(data):
+            raise InputError(f"{path}: truncated chunk header at byte {offset}")
+        chunk_length, chunk_type = struct.unpack_from("<II", data, offset)
+        body = data[offset + 8 : offset + 8 + chunk_length]
+        if len(body) != chunk_length:
+            raise InputError(f"{path}: chunk at byte {offset} claims {chunk_length} bytes, {len(body)} remain")
+        if chunk_type == CHUNK_JSON and doc is None:
+            doc = json.loads(body.decode("utf-8"))
+        elif chunk_type == CHUNK_BIN and not bin_chunk:
+            bin_chunk = body
+        offset += 8 + chunk_length
+    if doc is None:
+        raise InputError(f"{path}: no JSON chunk")
+    if len(doc.get("buffers", [])) != 1 or "uri" in doc["buffers"][0]:
+        raise InputError(f"{path}: expected exactly one buffer, the GLB's BIN chunk")
+    return doc, bin_chunk
+
+
+def pad(data, byte):
+    return data + byte * (-len(data) % 4)
+
+
+def write_glb(path, doc, bin_chunk):
+    text = pad(json.dumps(doc, separators=(",", ":")).encode("utf-8"), b" ")
+    binary = pad(bin_chunk, b"\0")
+    length = 12 + 8 + len(text) + 8 + len(binary)
+    out = struct.pack("<4sII", GLB_MAGIC, 2, length)
+    out += struct.pack("<II", len(text), CHUNK_JSON) + text
+    out += struct.pack("<II", len(binary), CHUNK_BIN) + binary
+    tmp = path + ".tmp"
+    with open(tmp, "wb") as f:
+        f.write(out)
+    os.replace(tmp, path)
+    return length
+
+
+# --- transforms: 4x4 column-major lists, as glTF stores them -----------------------------------
+
+IDENTITY = [1.0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 1.0]
+
+
+def mat_mul(a, b):
+    return [sum(a[k * 4 + r] * b[c * 4 + k] for k in range(4)) for c in range(4) for r in range(4)]
+
+
+def local_transform(node):
+    if "matrix" in node:
+        return [float(x) for x in node["matrix"]]
+    tx, ty, tz = node.get("translation", [0.0, 0.0, 0.0])
+    x, y, z, w = node.get("rotation", [0.0, 0.0, 0.0, 1.0])
+    sx, sy, sz = node.get("scale", [1.0, 1.0, 1.0])
+    n = math.sqrt(x * x + y * y + z * z + w * w) or 1.0
+    x, y, z, w = x / n, y / n, z / n, w / n
+    rot = [  # columns of the rotation matrix of the unit quaternion (x, y, z, w)
+        [1 - 2 * (y * y + z * z), 2 * (x * y + z * w), 2 * (x * z - y * w)],
+        [2 * (x * y - z * w), 1 - 2 * (x * x + z * z), 2 * (y * z + x * w)],
+        [2 * (x * z + y * w), 2 * (y * z - x * w), 1 - 2 * (x * x + y * y)],
+    ]
+    s = [sx, sy, sz]
+    m = []
+    for c in range(3):
+        m += [rot[c][0] * s[c], rot[c][1] * s[c], rot[c][2] * s[c], 0.0]
+    return m + [tx, ty, tz, 1.0]
+
+
+def transform_point(m, p):
+    return [m[r] * p[0] + m[4 + r] * p[1] + m[8 + r] * p[2] + m[12 + r] for r in range(3)]
+
+
+def mesh_instances(doc):
+    """(mesh index, world matrix) for every node with a mesh in the default scene's hierarchy."""
+    nodes = doc.get("nodes", [])
+    if "scenes" in doc and doc["scenes"]:
+        roots = doc["scenes"][doc.get("scene", 0)].get("nodes", [])
+    else:
+        children = {c for n in nodes for c in n.get("children", [])}
+        roots = [i for i in range(len(nodes)) if i not in children]
+    out, stack = [], [(i, IDENTITY) for i in roots]
+    while stack:
+        i, parent = stack.pop()
+        world = mat_mul(parent, local_transform(nodes[i]))
+        if "mesh" in nodes[i]:
+            out.append((nodes[i]["mesh"], world))
+        stack += [(c, world) for c in nodes[i].get("children", [])]
+    return out
+
+
+def world_bounds(doc, path):
+    lo, hi = [math.inf] * 3, [-math.inf] * 3
+    for mesh, world in mesh_instances(doc):
+        for prim_index, prim in enumerate(doc["meshes"][mesh]["primitives"]):
+            accessor = doc["accessors"][prim["attributes"]["POSITION"]]
+            if "min" not in accessor or "max" not in accessor:
+                raise InputError(f"{path}: mesh {mesh} primitive {prim_index}: POSITION accessor has no min/max")
+            a, b = accessor["min"], accessor["max"]
+            for corner in range(8):
+                p = [b[k] if corner >> k & 1 else a[k] for k in range(3)]
+                w = transform_point(world, p)
+                lo = [min(lo[k], w[k]) for k in range(3)]
+                hi = [max(hi[k], w[k]) for k in range(3)]
+    if lo[0] == math.inf:
+        raise InputError(f"{path}: the default scene has no mesh")
+    return lo, hi
+
+
+def add_view(doc, bin_chunk, data, target):
+    offset = len(bin_chunk)  # already a multiple of 4
+    doc["bufferViews"].append({"buffer": 0, "byteOffset": offset, "byteLength": len(data), "target": target})
+    return bin_chunk + pad(data, b"\0"), len(doc["bufferViews"]) - 1
+
+
+def add_floor(doc, bin_chunk, lo, hi):
+    height = hi[1] - lo[1]
+    half = 0.5 * FLOOR_WIDTH_FACTOR * max(hi[0] - lo[0], hi[2] - lo[2])
+    cx, cz = 0.5 * (lo[0] + hi[0]), 0.5 * (lo[2] + hi[2])
+    y = lo[1] - FLOOR_GAP_FACTOR * height
+    x0, x1, z0, z1 = cx - half, cx + half, cz - half, cz + half
+    positions = [(x0, y, z0), (x0, y, z1), (x1, y, z1), (x1, y, z0)]
+    indices = [0, 1, 2, 0, 2, 3]  # counter-clockwise seen from +Y: the front faces up
+
+    bin_chunk = pad(bin_chunk, b"\0")
+    pos_data = b"".join(struct.pack("<3f", *p) for p in positions)
+    nrm_data = struct.pack("<3f", 0.0, 1.0, 0.0) * 4
+    idx_data = struct.pack("<6I", *indices)
+    bin_chunk, pos_view = add_view(doc, bin_chunk, pos_data, ARRAY_BUFFER)
+    bin_chunk, nrm_view = add_view(doc, bin_chunk, nrm_data, ARRAY_BUFFER)
+    bin_chunk, idx_view = add_view(doc, bin_chunk, idx_data, ELEMENT_ARRAY_BUFFER)
+
+    # min/max as the float32 values the file stores (the validator compares them exactly).
+    stored = [struct.unpack("<3f", struct.pack("<3f", *p)) for p in positions]
+    accessors = doc["accessors"]
+    accessors.append({"bufferView": pos_view, "componentType": FLOAT, "count": 4, "type": "VEC3",
+                      "min": [min(p[k] for p in stored) for k in range(3)],
+                      "max": [max(p[k] for p in stored) for k in range(3)]})
+    accessors.append({"bufferView": nrm_view, "componentType": FLOAT, "count": 4, "type": "VEC3"})
+    accessors.append({"bufferView": idx_view, "componentType": UNSIGNED_INT, "count": 6, "type": "SCALAR",
+                      "min": [0], "max": [3]})
+    first = len(accessors) - 3
+
+    doc.setdefault("materials", []).append({
+        "name": "floor_green",
+        "pbrMetallicRoughness": {"baseColorFactor": FLOOR_BASE_COLOR, "metallicFactor": FLOOR_METALLIC,
+                                 "roughnessFactor": FLOOR_ROUGHNESS},
+        "alphaMode": "OPAQUE", "doubleSided": False})
+    doc["meshes"].append({"name": "floor", "primitives": [{
+        "attributes": {"POSITION": first, "NORMAL": first + 1}, "indices": first + 2, "mode": TRIANGLES,
+        "material": len(doc["materials"]) - 1}]})
+    doc["nodes"].append({"name": "floor", "mesh": len(doc["meshes"]) - 1})
+    floor_node = len(doc["nodes"]) - 1
+    if doc.get("scenes"):
+        doc["scenes"][doc.get("scene", 0)].setdefault("nodes", []).append(floor_node)
+    doc["buffers"][0]["byteLength"] = len(bin_chunk)
+    return bin_chunk, (x0, x1, y, z0, z1)
+
+
+def main():
+    here = os.path.dirname(os.path.abspath(__file__))
+    scenes = os.path.normpath(os.path.join(here, "..", "..", "scenes"))
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--input", default=os.path.join(scenes, "bunny_low.glb"))
+    parser.add_argument("--output", default=os.path.join(scenes, "bunny_floor.glb"))
+    args = parser.parse_args()
+    try:
+        doc, bin_chunk = read_glb(args.input)
+        lo, hi = world_bounds(doc, args.input)
+        doc["asset"]["generator"] = "sgbounce tools/scripts/make_bunny_floor.py from bunny_low.glb"
+        bin_chunk, (x0, x1, y, z0, z1) = add_floor(doc, bin_chunk, lo, hi)
+        size = write_glb(args.output, doc, bin_chunk)
+    except (OSError, InputError, ValueError, KeyError, IndexError) as e:
+        print(f"make_bunny_floor: {e}", file=sys.stderr)
+        return 2
+    print(f"bunny bounds ({lo[0]:.4g}, {lo[1]:.4g}, {lo[2]:.4g}) - ({hi[0]:.4g}, {hi[1]:.4g}, {hi[2]:.4g})")
+    print(f"floor y = {y:.6g}, x in [{x0:.4g}, {x1:.4g}], z in [{z0:.4g}, {z1:.4g}]")
+    print(f"wrote {args.output} ({size} bytes)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
