@@ -10,6 +10,8 @@
 #include "shared/sg.h"
 #include "lib/gltf_brdf.glsl"
 #include "lib/scene_texels.glsl"
+#include "lib/sg_visibility.glsl"
+#include "lib/environment.glsl"
 
 layout(local_size_x = SGB_INDIRECT_GROUP_X, local_size_y = SGB_INDIRECT_GROUP_Y) in;
 layout(constant_id = SGB_INDIRECT_SPEC_OCTETS) const uint kOctets = 6u;
@@ -40,6 +42,10 @@ layout(binding = SGB_INDIRECT_BINDING_COMBINED, rgba32f) uniform writeonly image
 layout(std430, binding = SGB_INDIRECT_BINDING_IRRADIANCE) readonly buffer Irradiance { vec4 irradiance[]; };
 layout(binding = SGB_INDIRECT_BINDING_NODES) uniform usamplerBuffer bvh_node_texels;
 layout(binding = SGB_INDIRECT_BINDING_BVH_TRIS) uniform samplerBuffer bvh_triangle_texels;
+layout(std140, binding = SGB_INDIRECT_BINDING_LOBES) uniform Lobes { SgLightLobe lobes[SGB_MAX_LIGHT_LOBES]; };
+layout(binding = SGB_INDIRECT_BINDING_TABLE) uniform samplerBuffer vis_table;
+layout(binding = SGB_INDIRECT_BINDING_SPEC_LOBE, rgba32f) uniform readonly image2D direct_spec_lobe;
+layout(binding = SGB_INDIRECT_BINDING_SPEC_COLOR, rgba32f) uniform readonly image2D direct_spec_color;
 layout(push_constant, std430) uniform Params { IndirectParams params; };
 
 #define SGB_BVH_GROUP_SIZE (SGB_INDIRECT_GROUP_X * SGB_INDIRECT_GROUP_Y)
@@ -47,16 +53,69 @@ layout(push_constant, std430) uniform Params { IndirectParams params; };
 
 // Object-space shading of a traced hit: the hit's albedo times its vertices' shadowed diffuse
 // irradiance, interpolated (plus its emission).
-vec3 object_space_radiance(uint hit_tri, vec2 hit_uv) {
+vec3 specular_toward(vec3 n, vec3 wo, vec3 f0, float ndf_sharpness, float ndf_amplitude, uvec3 verts, vec3 w);
+vec2 ndf_lobe(float roughness);
+
+// Object-space shading of a traced hit: the hit's albedo times its vertices' shadowed diffuse
+// irradiance, interpolated (plus its emission); a glossy hit (glossy variant) adds its SG specular
+// light toward wo, the direction back to the gathering point.
+vec3 object_space_radiance(uint hit_tri, vec2 hit_uv, vec3 wo) {
   uvec4 ht = scene_triangle(triangle_texels, hit_tri);
   SceneMaterial hm = scene_material(material_texels, ht.w);
   float hw = 1.0 - hit_uv.x - hit_uv.y;
   vec3 e = hw * irradiance[ht.x].rgb + hit_uv.x * irradiance[ht.y].rgb + hit_uv.y * irradiance[ht.z].rgb;
-  return hm.emission_metallic.rgb +
-         (1.0 - clamp(hm.emission_metallic.a, 0.0, 1.0)) * hm.base_color_roughness.rgb * 0.31830989 * e * params.env_intensity;
+  float metallic = clamp(hm.emission_metallic.a, 0.0, 1.0);
+  vec3 l0 = hm.emission_metallic.rgb + (1.0 - metallic) * hm.base_color_roughness.rgb * 0.31830989 * e * params.env_intensity;
+  float roughness = clamp(hm.base_color_roughness.a, 0.0, 1.0);
+  if ((kFlags & SGB_INDIRECT_FLAG_GLOSSY) != 0u && (roughness < SGB_GLOSSY_ROUGHNESS || metallic > 0.0)) {
+    vec3 nh = hw * scene_vertex_normal(vertex_texels, ht.x) + hit_uv.x * scene_vertex_normal(vertex_texels, ht.y) +
+              hit_uv.y * scene_vertex_normal(vertex_texels, ht.z);
+    nh = sg_safe_normalize(nh, wo);
+    if (dot(nh, wo) < 0.0) nh = -nh;  // two-sided, as the G-buffer
+    vec2 ndf = ndf_lobe(roughness);
+    l0 += specular_toward(nh, wo, mix(vec3(0.04), hm.base_color_roughness.rgb, metallic), ndf.x, ndf.y, ht.xyz,
+                          vec3(hw, hit_uv));
+  }
+  return l0;
 }
 
 vec4 coeff[2u * kOctets];
+
+// The SG specular light a glossy surface point reflects toward wo (unit, away from the surface):
+// sg-direct's specular term (shared/sg_direct.h) re-evaluated for that direction, each lobe's
+// visible part from the bake's SSDF at the lobe axis interpolated over the point's triangle
+// (corners `verts`, weights `w`). n: its shading normal; the GGX NDF as the SG (n, ndf_sharpness,
+// ndf_amplitude) warped to the incident domain for wo.
+vec3 specular_toward(vec3 n, vec3 wo, vec3 f0, float ndf_sharpness, float ndf_amplitude, uvec3 verts, vec3 w) {
+  float n_dot_v = max(dot(n, wo), 1e-4);
+  float alpha = sqrt(2.0 / max(ndf_sharpness, 2.0));
+  vec3 warp_axis = sg_safe_normalize(2.0 * dot(wo, n) * n - wo, n);
+  float warp_sharpness = sg_clamp_sharpness(ndf_sharpness / (4.0 * n_dot_v));
+  uint K = params.lobe_count;
+  vec3 spec = vec3(0.0);
+  for (uint k = 0u; k < K; ++k) {
+    vec4 ls = lobes[k].axis_sharpness;
+    vec3 p = sgb_env_rotate(ls.xyz, params.rotation_cos, -params.rotation_sin);
+    SgProduct sp = sg_product(warp_axis, warp_sharpness, p, ls.w);
+    float n_dot_l = dot(n, sp.axis);
+    if (n_dot_l <= 0.0) continue;
+    float inner = sg_inner_product(warp_axis, warp_sharpness, p, ls.w);
+    float ssdf = w.x * texelFetch(vis_table, int(verts.x * K + k)).y + w.y * texelFetch(vis_table, int(verts.y * K + k)).y +
+                 w.z * texelFetch(vis_table, int(verts.z * K + k)).y;
+    vec3 hs = sg_safe_normalize(wo + sp.axis, n);
+    spec += lobes[k].amplitude.rgb * schlick(f0, clamp(dot(wo, hs), 0.0, 1.0)) *
+            (smith_visibility(n_dot_l, n_dot_v, alpha) * n_dot_l * ndf_amplitude * inner * visible_part(sp.sharpness, ssdf));
+  }
+  return spec * params.env_intensity;
+}
+
+// The NDF lobe of a material's roughness, as sg-direct's: sharpness 2 / alpha^2 and the amplitude
+// that gives it unit projected area.
+vec2 ndf_lobe(float roughness) {
+  float a = max(roughness * roughness, 1e-3);
+  float l = sg_clamp_sharpness(2.0 / (a * a));
+  return vec2(l, l * l / (6.2831853 * (l + sg_expm1(-l))));
+}
 
 vec4 unpack_low(uvec4 h) { return vec4(unpackHalf2x16(h.x), unpackHalf2x16(h.y)); }
 vec4 unpack_high(uvec4 h) { return vec4(unpackHalf2x16(h.z), unpackHalf2x16(h.w)); }
@@ -235,6 +294,18 @@ void main() {
             dot(imageLoad(g_normal, q).xyz, x - pk.xyz) > 0.0) {
           found = true;
           radiance = imageLoad(direct_diffuse, q).rgb;
+          // A glossy hit's specular light depends on the direction: re-evaluated from the stored SG
+          // parameters (sg-direct's specLobe and specColor) for x_k -> x, not read as stored.
+          if ((kFlags & SGB_INDIRECT_FLAG_GLOSSY) != 0u) {
+            vec4 lobe = imageLoad(direct_spec_lobe, q);
+            if (lobe.w > 0.0) {
+              vec4 color = imageLoad(direct_spec_color, q);
+              uvec4 qt = scene_triangle(triangle_texels, floatBitsToUint(imageLoad(g_geometric, q).w));
+              vec2 quv = imageLoad(g_bary, q).xy;
+              radiance += specular_toward(lobe.xyz, normalize(x - pk.xyz), color.rgb, lobe.w, color.a, qt.xyz,
+                                          vec3(1.0 - quv.x - quv.y, quv));
+            }
+          }
         }
       }
     }
@@ -245,7 +316,7 @@ void main() {
       }
       ++fell_back;
       if (hit_tri == SGB_BVH_INVALID) continue;  // the maps said hit, the ray escapes
-      radiance = object_space_radiance(hit_tri, hit_uv);
+      radiance = object_space_radiance(hit_tri, hit_uv, -l);
       found = true;
     }
     if (!found) {

@@ -333,11 +333,14 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
       ip.specular_sampling = s.specular_sampling;
       ip.glossy_materials = any_glossy_;
       ip.uniform = s.uniform_hemisphere;
+      ip.env_rotation_deg = s.env_rotation_deg;
+      ip.lobe_count = lobe_count_;
       ip.env_intensity = s.env_intensity;
       const passes::DistanceMapBuffers maps{map_mean_->import(g), map_basis_->import(g), map_coefficients_->import(g),
                                             map_mean_->texel_view(), map_basis_->texel_view(), map_coefficients_->texel_view(), map_resolution_, map_terms_, map_scale_, map_miss_below_};
       const passes::IndirectOutputs io = passes::add_indirect_gather_pass(
-          g, {scene, maps, primary.position, primary.normal, primary.geometric, primary.barycentrics, direct.diffuse, direct.total, irradiance},
+          g, {scene, maps, primary.position, primary.normal, primary.geometric, primary.barycentrics, direct.diffuse, direct.total, irradiance,
+              lobes, table, table_texels, direct.spec_lobe, direct.spec_color},
           ip);
       radiance = s.shading == Shading::Combined ? io.combined : io.indirect;
       indirect_image = io.indirect;

@@ -4,7 +4,9 @@
 
 #include "core/error.h"
 #include "graph/graph_executor.h"
+#include "passes/env_background_pass.h"
 #include "shared/indirect.h"
+#include "shared/sg_direct.h"
 
 namespace sgb::passes {
 
@@ -33,12 +35,19 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
                          (p.glossy_materials ? SGB_INDIRECT_FLAG_GLOSSY : 0u) | (p.uniform ? SGB_INDIRECT_FLAG_UNIFORM : 0u);
   const vk::Specialization spec{(in.maps.terms + 7) / 8, flags};
   push.env_intensity = p.env_intensity;
+  const gpu::EnvironmentLookup rotation = environment_lookup(1, 1, p.env_rotation_deg, p.env_intensity);
+  push.rotation_cos = rotation.rotation_cos;
+  push.rotation_sin = rotation.rotation_sin;
+  push.lobe_count = p.lobe_count;
   IndirectOutputs out;
   g.add_pass("indirect-gather", [&](PassBuilder& b) {
     b.read(in.scene.vertices, Access::SampledRead);
     b.read(in.scene.triangles, Access::SampledRead);
     b.read(in.scene.materials, Access::SampledRead);
     b.read(in.maps.mean, Access::SampledRead);
+    BufferHandle lobes = b.read(in.lobes, Access::UniformRead);
+    b.read(in.table, Access::SampledRead);
+    ImageHandle spec_lobe = b.read(in.spec_lobe), spec_color = b.read(in.spec_color);
     b.read(in.maps.basis, Access::SampledRead);
     b.read(in.maps.coefficients, Access::SampledRead);
     ImageHandle position = b.read(in.position), normal = b.read(in.normal), geometric = b.read(in.geometric),
@@ -50,7 +59,7 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
     out.indirect = b.write(b.create("indirect-radiance", desc));
     out.combined = b.write(b.create("combined-radiance", desc));
     return [=, o = out, nodes = in.scene.bvh.node_texels, tris = in.scene.bvh.triangle_texels,
-                scene = in.scene, mean = in.maps.mean_texels, basis = in.maps.basis_texels, coeffs = in.maps.coefficient_texels](PassContext& ctx) {
+                scene = in.scene, table = in.table_texels, mean = in.maps.mean_texels, basis = in.maps.basis_texels, coeffs = in.maps.coefficient_texels](PassContext& ctx) {
       static const vk::BindingDecl bindings[] = {
           {SGB_INDIRECT_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_INDIRECT_BINDING_TRIANGLES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
@@ -69,6 +78,10 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
           {SGB_INDIRECT_BINDING_IRRADIANCE, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
           {SGB_INDIRECT_BINDING_NODES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_INDIRECT_BINDING_BVH_TRIS, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_INDIRECT_BINDING_LOBES, VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER},
+          {SGB_INDIRECT_BINDING_TABLE, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_INDIRECT_BINDING_SPEC_LOBE, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
+          {SGB_INDIRECT_BINDING_SPEC_COLOR, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
       };
       vk::ComputePipeline& pipeline = ctx.pipeline("indirect_gather", bindings, sizeof(gpu::IndirectParams), spec);
       ctx.bind(pipeline, vk::DescriptorWriter()
@@ -88,7 +101,11 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
                              .storage_image(SGB_INDIRECT_BINDING_COMBINED, ctx.view(o.combined))
                              .storage_buffer(SGB_INDIRECT_BINDING_IRRADIANCE, ctx.buffer(irradiance))
                              .uniform_texel_buffer(SGB_INDIRECT_BINDING_NODES, nodes)
-                             .uniform_texel_buffer(SGB_INDIRECT_BINDING_BVH_TRIS, tris));
+                             .uniform_texel_buffer(SGB_INDIRECT_BINDING_BVH_TRIS, tris)
+                             .uniform_buffer(SGB_INDIRECT_BINDING_LOBES, ctx.buffer(lobes))
+                             .uniform_texel_buffer(SGB_INDIRECT_BINDING_TABLE, table)
+                             .storage_image(SGB_INDIRECT_BINDING_SPEC_LOBE, ctx.view(spec_lobe))
+                             .storage_image(SGB_INDIRECT_BINDING_SPEC_COLOR, ctx.view(spec_color)));
       ctx.push_constants(pipeline, push);
       ctx.dispatch((push.width + SGB_INDIRECT_GROUP_X - 1) / SGB_INDIRECT_GROUP_X,
                    (push.height + SGB_INDIRECT_GROUP_Y - 1) / SGB_INDIRECT_GROUP_Y);

@@ -33,6 +33,12 @@ struct IndirectInputs {
   graph::ImageHandle position, normal, geometric, barycentrics;  // the G-buffer pass's
   graph::ImageHandle diffuse, direct;                            // the SG direct pass's
   graph::BufferHandle irradiance;  // vertex-visibility's per-vertex irradiance (the fallback's shading)
+  // For glossy scenes (IndirectParams::glossy_materials): a glossy hit's specular light is
+  // re-evaluated for the direction back to the gathering point from these.
+  graph::BufferHandle lobes;                   // gpu::SgLightLobe[SGB_MAX_LIGHT_LOBES], sharpest first
+  graph::BufferHandle table;                   // vertex-visibility's table
+  VkBufferView table_texels = VK_NULL_HANDLE;  // its RG32F texel view
+  graph::ImageHandle spec_lobe, spec_color;    // the SG direct pass's
 };
 
 struct IndirectParams {
@@ -48,6 +54,8 @@ struct IndirectParams {
   bool glossy_materials = true;   // the scene has glossy materials (false compiles their sampling out)
   bool uniform = false;           // uniform hemisphere sampling (the paper's) instead of cosine-weighted
   float env_intensity = 1.0f;
+  float env_rotation_deg = 0.0f;
+  uint32_t lobe_count = 0;
 };
 
 struct IndirectOutputs {

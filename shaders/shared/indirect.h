@@ -42,6 +42,12 @@
 #define SGB_INDIRECT_BINDING_IRRADIANCE 14  // vec4[V] from vertex-visibility: shadowed diffuse irradiance (fallback shading)
 #define SGB_INDIRECT_BINDING_NODES 15       // usamplerBuffer, BVH nodes (fallback and traced variant)
 #define SGB_INDIRECT_BINDING_BVH_TRIS 16    // samplerBuffer, BVH triangles
+// The glossy variant (SGB_INDIRECT_FLAG_GLOSSY) re-evaluates a glossy hit's SG specular light for the
+// direction x_k -> x with these (the frame's light lobes and sg-direct's stored lobe parameters):
+#define SGB_INDIRECT_BINDING_LOBES 17       // uniform buffer: SgLightLobe[SGB_MAX_LIGHT_LOBES], sharpest first
+#define SGB_INDIRECT_BINDING_TABLE 18       // RG32F texel buffer: vertex-visibility's table (y: SSDF at the lobe axis)
+#define SGB_INDIRECT_BINDING_SPEC_LOBE 19   // direct-spec-lobe (xyz normal, w: NDF sharpness; 0: not glossy), read
+#define SGB_INDIRECT_BINDING_SPEC_COLOR 20  // direct-spec-color (rgb F0, a: NDF amplitude), read
 
 // Specialization constants (constant_id): the variant is compiled, not branched on, because
 // lavapipe runs both sides of a branch whenever its 8 lanes disagree.
@@ -71,11 +77,15 @@ struct IndirectParams {
   float miss_below;        // encoded values at or below this are misses (sgb_miss_threshold)
   uint seed;
   float depth_tolerance;   // relative: a screen hit must lie within this fraction of l of x_k
+  float rotation_cos;      // the environment's rotation (EnvironmentLookup's), for the light lobes' axes
+  float rotation_sin;
+  float env_intensity;     // scales the vertex irradiance (the fallback's) and the re-evaluated specular light
+  uint lobe_count;         // K (glossy variant)
   uint pad0;
   uint pad1;
-  float env_intensity;     // scales the vertex irradiance (the fallback's)
+  uint pad2;
 };
 SGB_GPU_END
-SGB_CHECK_SIZE(sgb::gpu::IndirectParams, 112)
+SGB_CHECK_SIZE(sgb::gpu::IndirectParams, 128)
 
 #endif

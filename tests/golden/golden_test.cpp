@@ -4,7 +4,10 @@
 // SGB_UPDATE_GOLDENS=1 (then look at the new image before committing it).
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <cstdlib>
+#include <string>
+#include <vector>
 
 #include "bake/bake_service.h"
 #include "frame/frame.h"
@@ -228,6 +231,87 @@ TEST_F(GoldenTest, CombinedPaperScene) {
   GoldenResult paper = compare_with_golden(d.unshadowed, golden_path("combined_paper"), SGB_TEST_OUTPUT_DIR,
                                            "CombinedPaperScenePaperMode", kDirectThresholds);
   EXPECT_FALSE(paper.passed) << "the paper mode passed the fallback's golden: " << paper.message;
+}
+
+// The bunny on a green floor (scenes/bunny_floor.json, made by tools/scripts/make_bunny_floor.py),
+// direct + indirect as above: the floor's green must reach the bunny. Pixels that show the bunny
+// and their height come from a G-buffer frame with the same camera (no bake, no lighting).
+struct MeshPixels {
+  std::vector<char> shows;      // per pixel: the mesh is hit there
+  std::vector<float> height_y;  // per pixel: the hit's world-space y
+  uint32_t count = 0;
+};
+
+MeshPixels mesh_pixels(vk::Context& context, const std::string& manifest_name, const std::string& mesh_name,
+                       uint32_t width, uint32_t height) {
+  const SceneManifest m = load_scene(test::scene_file(manifest_name));
+  const Scene scene = load_gltf(m.gltf_path);
+  const MeshRange* mesh = nullptr;
+  for (const MeshRange& r : scene.meshes)
+    if (r.name.find(mesh_name) != std::string::npos) mesh = &r;
+  MeshPixels out;
+  if (!mesh) {
+    ADD_FAILURE() << m.gltf_path << " has no mesh named like '" << mesh_name << "'";
+    return out;
+  }
+  FrameRenderer renderer(context);
+  renderer.set_environment(load_environment_map(m.environment_path));
+  renderer.set_scene(scene);
+  FrameSettings s;
+  s.width = width;
+  s.height = height;
+  s.camera = resolve_camera(m, &scene);
+  s.read_aovs = true;
+  const FrameResult r = renderer.render(s);
+  out.shows.assign(size_t(width) * height, 0);
+  out.height_y.assign(size_t(width) * height, 0.0f);
+  for (uint32_t y = 0; y < height; ++y)
+    for (uint32_t x = 0; x < width; ++x) {
+      const float id = r.aovs->at(x, y, aov_channel("triangle_id"));
+      const bool hit = id >= float(mesh->first_triangle) && id < float(mesh->first_triangle + mesh->triangle_count);
+      out.shows[size_t(y) * width + x] = hit;
+      out.height_y[size_t(y) * width + x] = r.aovs->at(x, y, aov_channel("P.Y"));
+      out.count += hit;
+    }
+  return out;
+}
+
+// Mean G over mean R of the pixels that show the mesh with world y in [y_lo, y_hi).
+double green_over_red(const ImageF& image, const MeshPixels& mesh, float y_lo = -1e30f, float y_hi = 1e30f) {
+  double r = 0.0, g = 0.0;
+  for (uint32_t y = 0; y < image.height; ++y)
+    for (uint32_t x = 0; x < image.width; ++x) {
+      const size_t i = size_t(y) * image.width + x;
+      if (!mesh.shows[i] || mesh.height_y[i] < y_lo || mesh.height_y[i] >= y_hi) continue;
+      r += image.at(x, y, 0);
+      g += image.at(x, y, 1);
+    }
+  return r > 0.0 ? g / r : 0.0;
+}
+
+TEST_F(GoldenTest, CombinedBunnyFloor) {
+  const DirectGolden d = render_direct(*context, "bunny_floor.json", 128, 128, 0.0f, Shading::Combined);
+  GoldenResult g = compare_with_golden(d.image, golden_path("combined_bunny_floor"), SGB_TEST_OUTPUT_DIR, "CombinedBunnyFloor",
+                                       kDirectThresholds);
+  EXPECT_TRUE(g.passed) << g.message;
+  if (std::getenv("SGB_UPDATE_GOLDENS")) return;
+  // Without the indirect light the frame must fail the golden, and the bunny (white, 0.8) must
+  // lose the green that the floor (0.1, 0.6, 0.1) throws on it, most of all low down.
+  const DirectGolden direct = render_direct(*context, "bunny_floor.json", 128, 128, 0.0f, Shading::Direct);
+  GoldenResult lost = compare_with_golden(direct.image, golden_path("combined_bunny_floor"), SGB_TEST_OUTPUT_DIR,
+                                          "CombinedBunnyFloorDirectOnly", kDirectThresholds);
+  EXPECT_FALSE(lost.passed) << "the bunny on the floor passed the combined golden without indirect light: " << lost.message;
+  std::printf("direct only against the combined golden: relMSE %.3g (threshold %.3g)\n", lost.metrics.total.rel_mse,
+              kDirectThresholds.max_rel_mse);
+  const MeshPixels bunny = mesh_pixels(*context, "bunny_floor.json", "bunny_low", 128, 128);
+  ASSERT_GT(bunny.count, 1000u) << "the camera should show the bunny";
+  const double gr_direct = green_over_red(direct.image, bunny), gr_combined = green_over_red(d.image, bunny);
+  const double low_direct = green_over_red(direct.image, bunny, -1e30f, 0.25f);
+  const double low_combined = green_over_red(d.image, bunny, -1e30f, 0.25f);
+  std::printf("bunny G/R over %u pixels: direct %.4f, combined %.4f; below y = 0.25: direct %.4f, combined %.4f\n",
+              bunny.count, gr_direct, gr_combined, low_direct, low_combined);
+  EXPECT_GT(gr_combined, 1.02 * gr_direct) << "the floor's green does not reach the bunny";
+  EXPECT_GT(low_combined / low_direct, gr_combined / gr_direct) << "the bunny is not greenest near the floor";
 }
 
 }  // namespace

@@ -1,5 +1,5 @@
-// The indirect gather (issue 7, in progress) on a small synthetic scene: a white floor beside a
-// red wall under a sun-like lobe. The floor next to the wall must turn red; paper mode (no
+// The indirect gather (issue 7) on a small synthetic scene: a white floor beside a red (or gold
+// metal) wall under a sun-like lobe. The floor next to the wall must turn red; paper mode (no
 // fallback) only drops samples, so it is never brighter than the fallback, pixel by pixel; the
 // BVH-traced variant and the exact variant agree with the fast one on average; background pixels
 // gather nothing.
@@ -32,7 +32,7 @@ void add_quad_grid(Scene& s, glm::vec3 origin, glm::vec3 du, glm::vec3 dv, uint3
     }
 }
 
-Scene floor_and_wall(bool glossy_floor = false) {
+Scene floor_and_wall(bool glossy_floor = false, bool metal_wall = false) {
   Scene s;
   s.source = "floor-and-wall";
   // Floor y = 0 from x, z in [-1, 1], normal +y (du x dv = +y); wall x = 0.6, facing -x.
@@ -46,6 +46,11 @@ Scene floor_and_wall(bool glossy_floor = false) {
   if (glossy_floor) {
     white.metallic = 1.0f;
     white.roughness = 0.5f;
+  }
+  if (metal_wall) {  // gold: no diffuse light at all, only its SG specular lobe
+    red.base_color = glm::vec3(1.0f, 0.78f, 0.34f);
+    red.metallic = 1.0f;
+    red.roughness = 0.3f;
   }
   s.materials = {white, red};
   s.bounds_min = s.bounds_max = s.positions.front();
@@ -169,6 +174,66 @@ TEST_F(IndirectTest, SpecularLobeSamplingIsUnbiased) {
       }
   ASSERT_GT(b, 0.0);
   EXPECT_NEAR(a, b, 0.1 * b) << "mixture " << a << " against cosine-only " << b;
+}
+
+// A gold metal wall reflects the sun onto the floor beside it: the floor's indirect light there is
+// the wall's specular light toward the floor, which the gather must re-evaluate for the direction
+// x_k -> x (the wall has no diffuse light to read from the screen). Seen from a camera that shows
+// the wall, the hits are shaded from the screen's stored SG parameters; from straight above, the
+// wall is edge-on and the hits fall back to object space. The two must agree on the same floor
+// strip. (Without the re-evaluation the first camera's strip gets 0.009 instead of 0.45; with the
+// camera's direction instead of x_k -> x it fails too.)
+TEST_F(IndirectTest, GlossyHitsAreReevaluatedTowardTheGatheringPoint) {
+  const Scene scene = floor_and_wall(false, true);
+  bake::BakeSettings bs;
+  bs.maps.resolution = 16;
+  bs.terms = 16;
+  const bake::BakeOutputs baked = bake::run_bake(scene, nullptr, bs);
+  EnvironmentMap env;
+  env.path = "black";
+  env.radiance = ImageF(8, 4, 3);
+  FrameRenderer r(*context);
+  r.set_environment(env);
+  r.set_scene(scene);
+  r.set_visibility(baked.visibility.resolution, baked.visibility.terms, baked.visibility.mean, baked.visibility.eigenvectors,
+                   baked.visibility.coefficients);
+  r.set_distance_maps(baked.parameters.map_resolution, baked.terms, baked.parameters.distance_scale, baked.mean,
+                      baked.eigenvectors, baked.coefficients);
+  const gpu::SgLightLobe sun{glm::vec4(glm::normalize(glm::vec3(-0.64f, 0.77f, 0.0f)), 3000.0f),
+                             glm::vec4(2000.0f, 2000.0f, 2000.0f, 0.0f)};
+  r.set_light_lobes(std::span(&sun, 1));
+  FrameSettings s;
+  s.width = s.height = 48;
+  s.shading = Shading::Indirect;
+  s.samples = 256;
+  s.read_aovs = true;
+  s.read_indirect_aovs = true;
+  const auto strip_mean = [&](const FrameResult& f, double* fell_back) {
+    const uint32_t mat = aov_channel("material_id"), px = aov_channel("P.X"), pz = aov_channel("P.Z");
+    double sum = 0.0, fb = 0.0;
+    uint32_t n = 0;
+    for (uint32_t y = 0; y < s.height; ++y)
+      for (uint32_t x = 0; x < s.width; ++x) {
+        const float m = f.aovs->at(x, y, mat), wx = f.aovs->at(x, y, px), wz = f.aovs->at(x, y, pz);
+        if (m != 0.0f || wx < 0.1f || wx > 0.5f || std::abs(wz) > 0.5f) continue;
+        EXPECT_TRUE(std::isfinite(f.radiance->at(x, y, 0)));
+        sum += f.radiance->at(x, y, 0);
+        fb += f.indirect_aovs->at(x, y, 6);
+        ++n;
+      }
+    EXPECT_GT(n, 30u) << "the camera does not see the floor strip";
+    *fell_back = n ? fb / n : 0.0;
+    return n ? sum / n : 0.0;
+  };
+  s.camera = Camera{{-1.6f, 1.2f, 0.0f}, {0.3f, 0.2f, 0.0f}, {0.0f, 1.0f, 0.0f}, 50.0f};
+  double screen_fell_back = 0.0, above_fell_back = 0.0;
+  const double screen = strip_mean(r.render(s), &screen_fell_back);
+  s.camera = Camera{{0.3f, 2.5f, 0.0f}, {0.3f, 0.0f, 0.0f}, {1.0f, 0.0f, 0.0f}, 40.0f};
+  const double above = strip_mean(r.render(s), &above_fell_back);
+  EXPECT_GT(screen, 0.05) << "no light from the metal wall: its specular light was not re-evaluated";
+  EXPECT_LT(screen_fell_back, 0.5 * above_fell_back) << "the first camera should find the wall on screen";
+  EXPECT_NEAR(screen, above, 0.15 * above) << "screen re-evaluation " << screen << " against object space " << above
+                                           << " (fell back: " << screen_fell_back << " / " << above_fell_back << ")";
 }
 
 }  // namespace

@@ -32,6 +32,7 @@ FLOOR_BASE_COLOR = [0.1, 0.6, 0.1, 1.0]
 FLOOR_ROUGHNESS = 0.9
 FLOOR_METALLIC = 0.0
 FLOOR_WIDTH_FACTOR = 4.0  # floor side / the bunny's larger horizontal extent
+FLOOR_CELLS = 32  # grid cells per side (33 x 33 vertices): the bake works per vertex
 # The floor lies this share of the bunny's height below its lowest point: close enough to read as
 # contact, far enough that no bunny triangle at the lowest point is coplanar with the floor.
 FLOOR_GAP_FACTOR = 1e-3
@@ -170,13 +171,21 @@ def add_floor(doc, bin_chunk, lo, hi):
     cx, cz = 0.5 * (lo[0] + hi[0]), 0.5 * (lo[2] + hi[2])
     y = lo[1] - FLOOR_GAP_FACTOR * height
     x0, x1, z0, z1 = cx - half, cx + half, cz - half, cz + half
-    positions = [(x0, y, z0), (x0, y, z1), (x1, y, z1), (x1, y, z0)]
-    indices = [0, 1, 2, 0, 2, 3]  # counter-clockwise seen from +Y: the front faces up
+    # A grid, not two triangles: the bake's visibility and distance maps live at the vertices, so a
+    # floor of four corners would get neither the bunny's sky shadow nor any indirect light.
+    n = FLOOR_CELLS
+    positions = [(x0 + (x1 - x0) * i / n, y, z0 + (z1 - z0) * j / n) for j in range(n + 1) for i in range(n + 1)]
+    indices = []
+    for j in range(n):
+        for i in range(n):
+            a = j * (n + 1) + i
+            # counter-clockwise seen from +Y (z grows with j, x with i): the front faces up
+            indices += [a, a + n + 1, a + n + 2, a, a + n + 2, a + 1]
 
     bin_chunk = pad(bin_chunk, b"\0")
     pos_data = b"".join(struct.pack("<3f", *p) for p in positions)
-    nrm_data = struct.pack("<3f", 0.0, 1.0, 0.0) * 4
-    idx_data = struct.pack("<6I", *indices)
+    nrm_data = struct.pack("<3f", 0.0, 1.0, 0.0) * len(positions)
+    idx_data = struct.pack(f"<{len(indices)}I", *indices)
     bin_chunk, pos_view = add_view(doc, bin_chunk, pos_data, ARRAY_BUFFER)
     bin_chunk, nrm_view = add_view(doc, bin_chunk, nrm_data, ARRAY_BUFFER)
     bin_chunk, idx_view = add_view(doc, bin_chunk, idx_data, ELEMENT_ARRAY_BUFFER)
@@ -184,12 +193,12 @@ def add_floor(doc, bin_chunk, lo, hi):
     # min/max as the float32 values the file stores (the validator compares them exactly).
     stored = [struct.unpack("<3f", struct.pack("<3f", *p)) for p in positions]
     accessors = doc["accessors"]
-    accessors.append({"bufferView": pos_view, "componentType": FLOAT, "count": 4, "type": "VEC3",
+    accessors.append({"bufferView": pos_view, "componentType": FLOAT, "count": len(positions), "type": "VEC3",
                       "min": [min(p[k] for p in stored) for k in range(3)],
                       "max": [max(p[k] for p in stored) for k in range(3)]})
-    accessors.append({"bufferView": nrm_view, "componentType": FLOAT, "count": 4, "type": "VEC3"})
-    accessors.append({"bufferView": idx_view, "componentType": UNSIGNED_INT, "count": 6, "type": "SCALAR",
-                      "min": [0], "max": [3]})
+    accessors.append({"bufferView": nrm_view, "componentType": FLOAT, "count": len(positions), "type": "VEC3"})
+    accessors.append({"bufferView": idx_view, "componentType": UNSIGNED_INT, "count": len(indices), "type": "SCALAR",
+                      "min": [0], "max": [len(positions) - 1]})
     first = len(accessors) - 3
 
     doc.setdefault("materials", []).append({
