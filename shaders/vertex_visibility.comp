@@ -11,25 +11,29 @@
 #include "shared/sg_direct.h"
 #include "lib/environment.glsl"
 #include "lib/sg_visibility.glsl"
+#include "lib/scene_texels.glsl"
 
 layout(local_size_x = SGB_VERTEX_VISIBILITY_GROUP) in;
+// N_V / 4 rounded up: a texel's basis values (a vertex's coefficients) as that many vec4s.
+layout(constant_id = 0) const uint kQuads = 8u;
 
-layout(std430, binding = SGB_VERTEX_VISIBILITY_BINDING_VERTICES) readonly buffer Vertices { SceneVertex vertices[]; };
-layout(std430, binding = SGB_VERTEX_VISIBILITY_BINDING_LOBES) readonly buffer Lobes { SgLightLobe lobes[]; };
-layout(std430, binding = SGB_VERTEX_VISIBILITY_BINDING_VIS_MEAN) readonly buffer VisMean { float vis_mean[]; };
-layout(std430, binding = SGB_VERTEX_VISIBILITY_BINDING_VIS_BASIS) readonly buffer VisBasis { float vis_basis[]; };
-layout(std430, binding = SGB_VERTEX_VISIBILITY_BINDING_VIS_COEFFS) readonly buffer VisCoeffs { float vis_coeffs[]; };
+// Texel buffers and a uniform buffer, not storage buffers: lavapipe loads a storage buffer whose
+// address differs between lanes one lane at a time.
+layout(binding = SGB_VERTEX_VISIBILITY_BINDING_VERTICES) uniform samplerBuffer vertex_texels;
+layout(std140, binding = SGB_VERTEX_VISIBILITY_BINDING_LOBES) uniform Lobes { SgLightLobe lobes[SGB_MAX_LIGHT_LOBES]; };
+layout(binding = SGB_VERTEX_VISIBILITY_BINDING_VIS_MEAN) uniform samplerBuffer vis_mean;
+layout(binding = SGB_VERTEX_VISIBILITY_BINDING_VIS_BASIS) uniform samplerBuffer vis_basis;
+layout(binding = SGB_VERTEX_VISIBILITY_BINDING_VIS_COEFFS) uniform samplerBuffer vis_coeffs;
 layout(std430, binding = SGB_VERTEX_VISIBILITY_BINDING_TABLE) writeonly buffer Table { vec2 table[]; };
 layout(std430, binding = SGB_VERTEX_VISIBILITY_BINDING_IRRADIANCE) writeonly buffer Irradiance { vec4 irradiance[]; };
 layout(push_constant, std430) uniform Params { VertexVisibilityParams params; };
 
-#define MAX_TERMS 64
-float coeff[MAX_TERMS];
+vec4 coeff[kQuads];
 
 float reconstruct(uint texel) {
-  float v = vis_mean[texel];
-  uint base = texel * params.terms;
-  for (uint j = 0u; j < params.terms; ++j) v += vis_basis[base + j] * coeff[j];
+  float v = texelFetch(vis_mean, int(texel)).x;
+  uint base = texel * kQuads;
+  for (uint j = 0u; j < kQuads; ++j) v += dot(texelFetch(vis_basis, int(base + j)), coeff[j]);
   return v;
 }
 
@@ -54,8 +58,8 @@ float ssdf_at(vec3 local) {
 void main() {
   uint v = gl_GlobalInvocationID.x;
   if (v >= params.vertex_count) return;
-  for (uint j = 0u; j < params.terms; ++j) coeff[j] = vis_coeffs[v * params.terms + j];
-  vec3 n = vertices[v].normal.xyz;
+  for (uint j = 0u; j < kQuads; ++j) coeff[j] = texelFetch(vis_coeffs, int(v * kQuads + j));
+  vec3 n = scene_vertex_normal(vertex_texels, v);
   mat3 frame = sgb_vertex_frame(n);
   mat3 to_local = transpose(frame);
   float c = params.env.rotation_cos, s = params.env.rotation_sin;

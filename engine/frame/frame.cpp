@@ -28,6 +28,14 @@ using namespace graph;
 
 namespace {
 
+// Rows of `terms` floats padded with zeros to `padded` values each.
+std::vector<float> pad_rows(std::span<const float> values, uint32_t terms, uint32_t padded) {
+  const size_t rows = values.size() / terms;
+  std::vector<float> out(rows * padded, 0.0f);
+  for (size_t r = 0; r < rows; ++r) std::copy_n(values.begin() + ptrdiff_t(r * terms), terms, out.begin() + ptrdiff_t(r * padded));
+  return out;
+}
+
 // Rows of `terms` floats as half floats, each row padded with zeros to `padded` (even) values, two
 // halves per uint (the lower one first, as GLSL's unpackHalf2x16 reads them).
 std::vector<uint32_t> pack_halves(std::span<const float> values, uint32_t terms, uint32_t padded) {
@@ -156,10 +164,16 @@ void FrameRenderer::set_visibility(uint32_t resolution, uint32_t terms, std::spa
     throw InputError(fmt::format("the bake's visibility has {} PCA terms; the direct pass reads at most {}: rebake with "
                                  "--visibility-terms {} or fewer",
                                  terms, passes::kMaxVisibilityTerms, passes::kMaxVisibilityTerms));
-  const std::vector<float> basis = texel_major(eigenvectors, terms, texels);
-  vis_mean_ = passes::PersistentBuffer::upload(executor_, "vis-mean", mean.data(), mean.size_bytes());
-  vis_basis_ = passes::PersistentBuffer::upload(executor_, "vis-basis", basis.data(), basis.size() * sizeof(float));
-  vis_coefficients_ = passes::PersistentBuffer::upload(executor_, "vis-coefficients", coefficients.data(), coefficients.size_bytes());
+  // Texel buffers, a texel's values (a vertex's coefficients) together and padded to a multiple of
+  // 4: vertex-visibility reads them as vec4s.
+  const uint32_t padded = (terms + 3) / 4 * 4;
+  const std::vector<float> basis = pad_rows(texel_major(eigenvectors, terms, texels), terms, padded);
+  const std::vector<float> coeffs = pad_rows(coefficients, terms, padded);
+  vis_mean_ = passes::PersistentBuffer::upload(executor_, "vis-mean", mean.data(), mean.size_bytes(), VK_FORMAT_R32_SFLOAT);
+  vis_basis_ = passes::PersistentBuffer::upload(executor_, "vis-basis", basis.data(), basis.size() * sizeof(float),
+                                                VK_FORMAT_R32G32B32A32_SFLOAT);
+  vis_coefficients_ = passes::PersistentBuffer::upload(executor_, "vis-coefficients", coeffs.data(),
+                                                       coeffs.size() * sizeof(float), VK_FORMAT_R32G32B32A32_SFLOAT);
   vis_resolution_ = resolution;
   vis_terms_ = terms;
   vis_table_key_.reset();
@@ -282,7 +296,8 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
                            vis_table_key_->cosine == wanted.cosine && (vis_table_key_->lobe_axis || !specular);
       if (!current) {
         const passes::VisibilityBuffers vis{vis_mean_->import(g), vis_basis_->import(g), vis_coefficients_->import(g),
-                                            vis_resolution_, vis_terms_};
+                                            vis_resolution_, vis_terms_, vis_mean_->texel_view(), vis_basis_->texel_view(),
+                                            vis_coefficients_->texel_view(), scene.vertex_texels};
         const passes::VertexVisibilityOutputs o = passes::add_vertex_visibility_pass(
             g, scene.vertices, lobes, vis, table, irradiance, {vertex_count_, lobe_count_, s.env_rotation_deg, specular, s.cosine});
         table = o.table;

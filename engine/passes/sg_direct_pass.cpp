@@ -28,29 +28,33 @@ VertexVisibilityOutputs add_vertex_visibility_pass(Graph& g, BufferHandle vertic
   push.terms = vis.terms;
   push.lobe_axis = p.lobe_axis ? 1u : 0u;
   push.cosine = uint32_t(p.cosine);
+  const vk::Specialization spec{(vis.terms + 3) / 4};
   VertexVisibilityOutputs out;
   g.add_pass("vertex-visibility", [&](PassBuilder& b) {
-    BufferHandle v = b.read(vertices), l = b.read(lobes), mean = b.read(vis.mean), basis = b.read(vis.basis),
-                 coeffs = b.read(vis.coefficients);
+    b.read(vertices, Access::SampledRead);
+    b.read(vis.mean, Access::SampledRead);
+    b.read(vis.basis, Access::SampledRead);
+    b.read(vis.coefficients, Access::SampledRead);
+    BufferHandle l = b.read(lobes, Access::UniformRead);
     out.table = b.write(table);
     out.irradiance = b.write(irradiance);
     return [=, t = out.table, e = out.irradiance](PassContext& ctx) {
       static const vk::BindingDecl bindings[] = {
-          {SGB_VERTEX_VISIBILITY_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_VERTEX_VISIBILITY_BINDING_LOBES, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_VERTEX_VISIBILITY_BINDING_VIS_MEAN, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_VERTEX_VISIBILITY_BINDING_VIS_BASIS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_VERTEX_VISIBILITY_BINDING_VIS_COEFFS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
+          {SGB_VERTEX_VISIBILITY_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_VERTEX_VISIBILITY_BINDING_LOBES, VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER},
+          {SGB_VERTEX_VISIBILITY_BINDING_VIS_MEAN, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_VERTEX_VISIBILITY_BINDING_VIS_BASIS, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_VERTEX_VISIBILITY_BINDING_VIS_COEFFS, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_VERTEX_VISIBILITY_BINDING_TABLE, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
           {SGB_VERTEX_VISIBILITY_BINDING_IRRADIANCE, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
       };
-      vk::ComputePipeline& pipeline = ctx.pipeline("vertex_visibility", bindings, sizeof(gpu::VertexVisibilityParams));
+      vk::ComputePipeline& pipeline = ctx.pipeline("vertex_visibility", bindings, sizeof(gpu::VertexVisibilityParams), spec);
       ctx.bind(pipeline, vk::DescriptorWriter()
-                             .storage_buffer(SGB_VERTEX_VISIBILITY_BINDING_VERTICES, ctx.buffer(v))
-                             .storage_buffer(SGB_VERTEX_VISIBILITY_BINDING_LOBES, ctx.buffer(l))
-                             .storage_buffer(SGB_VERTEX_VISIBILITY_BINDING_VIS_MEAN, ctx.buffer(mean))
-                             .storage_buffer(SGB_VERTEX_VISIBILITY_BINDING_VIS_BASIS, ctx.buffer(basis))
-                             .storage_buffer(SGB_VERTEX_VISIBILITY_BINDING_VIS_COEFFS, ctx.buffer(coeffs))
+                             .uniform_texel_buffer(SGB_VERTEX_VISIBILITY_BINDING_VERTICES, vis.vertex_texels)
+                             .uniform_buffer(SGB_VERTEX_VISIBILITY_BINDING_LOBES, ctx.buffer(l))
+                             .uniform_texel_buffer(SGB_VERTEX_VISIBILITY_BINDING_VIS_MEAN, vis.mean_texels)
+                             .uniform_texel_buffer(SGB_VERTEX_VISIBILITY_BINDING_VIS_BASIS, vis.basis_texels)
+                             .uniform_texel_buffer(SGB_VERTEX_VISIBILITY_BINDING_VIS_COEFFS, vis.coefficient_texels)
                              .storage_buffer(SGB_VERTEX_VISIBILITY_BINDING_TABLE, ctx.buffer(t))
                              .storage_buffer(SGB_VERTEX_VISIBILITY_BINDING_IRRADIANCE, ctx.buffer(e)));
       ctx.push_constants(pipeline, push);

@@ -23,6 +23,10 @@ struct VisibilityBuffers {
   graph::BufferHandle coefficients;  // float[V][N_V]
   uint32_t resolution = 0;           // R_v
   uint32_t terms = 0;                // N_V, at most kMaxVisibilityTerms
+  // Uniform texel buffer views (what vertex-visibility reads): mean R32F; basis and coefficients
+  // RGBA32F, each texel's (vertex's) N_V values padded to a multiple of 4; the scene's vertices.
+  VkBufferView mean_texels = VK_NULL_HANDLE, basis_texels = VK_NULL_HANDLE, coefficient_texels = VK_NULL_HANDLE;
+  VkBufferView vertex_texels = VK_NULL_HANDLE;
 };
 
 // The most N_V the vertex-visibility shader keeps in registers.
