@@ -62,7 +62,8 @@ void main() {
               uv.y * scene_vertex_normal(vertex_texels, st.z);
     float ns_len = length(ns);
     ns = ns_len > 0.0 ? ns / ns_len : ng;
-    if (dot(ng, d) > 0.0) {
+    bool back = dot(ng, d) > 0.0;
+    if (back) {
       ng = -ng;
       ns = -ns;
     }
@@ -70,6 +71,6 @@ void main() {
     imageStore(g_position, ivec2(pixel), vec4(p, dot(p - params.camera.eye.xyz, params.camera.forward.xyz)));
     imageStore(g_normal, ivec2(pixel), vec4(ns, uintBitsToFloat(st.w)));
     imageStore(g_geometric, ivec2(pixel), vec4(ng, uintBitsToFloat(tri)));
-    imageStore(g_bary, ivec2(pixel), vec4(uv, 0.0, 0.0));
+    imageStore(g_bary, ivec2(pixel), vec4(uv, back ? 1.0 : 0.0, 0.0));
   }
 }

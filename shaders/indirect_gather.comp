@@ -148,14 +148,14 @@ void main() {
   }
   vec3 x = imageLoad(g_position, pixel).xyz;
   vec3 n = imageLoad(g_normal, pixel).xyz;
-  vec2 uv = imageLoad(g_bary, pixel).xy;
+  vec4 bary = imageLoad(g_bary, pixel);
+  vec2 uv = bary.xy;
   float w0 = 1.0 - uv.x - uv.y;
   uvec4 st = scene_triangle(triangle_texels, tri);
   // The bake's hemispheres face the vertex normals; the G-buffer's normal is their normalised
-  // interpolation, turned toward the camera: turned, the pixel sees the unbaked side.
-  vec3 nv = w0 * scene_vertex_normal(vertex_texels, st.x) + uv.x * scene_vertex_normal(vertex_texels, st.y) +
-            uv.y * scene_vertex_normal(vertex_texels, st.z);
-  if (dot(nv, n) <= 0.0) {
+  // interpolation, turned toward the camera where it sees the back (bary.z): there the pixel sees
+  // the unbaked side.
+  if (bary.z > 0.5) {
     imageStore(out_indirect, pixel, vec4(0.0, 0.0, 0.0, 1.0));
     imageStore(out_combined, pixel, direct);
     return;

@@ -112,7 +112,8 @@ void main() {
   }
   vec3 x = imageLoad(g_position, pixel).xyz;
   vec3 n = imageLoad(g_normal, pixel).xyz;
-  vec2 uv = imageLoad(g_bary, pixel).xy;
+  vec4 bary = imageLoad(g_bary, pixel);
+  vec2 uv = bary.xy;
   uvec4 st = scene_triangle(triangle_texels, tri);
   SceneMaterial m = scene_material(material_texels, st.w);
   vec3 base = m.base_color_roughness.rgb;
@@ -147,12 +148,7 @@ void main() {
 
   // The bake's hemispheres face the vertex normals; the G-buffer's normal faces the camera: seen
   // from the back, the pixel is unshadowed.
-  bool shadows = false;
-  if (kShadows) {
-    vec3 n_vertices = w0 * scene_vertex_normal(vertex_texels, st.x) + uv.x * scene_vertex_normal(vertex_texels, st.y) +
-                      uv.y * scene_vertex_normal(vertex_texels, st.z);
-    shadows = dot(n_vertices, n) > 0.0;
-  }
+  bool shadows = kShadows && bary.z < 0.5;
   uint K = params.lobe_count;
   uint row0 = st.x * K, row1 = st.y * K, row2 = st.z * K;
   // The host orders the lobes by sharpness, sharpest first. Lobes [0, traced_count) are traced (a

@@ -24,7 +24,8 @@
 #define SGB_GBUFFER_BINDING_POSITION 7   // xyz world position (barycentric interpolation); w: view depth along the camera axis
 #define SGB_GBUFFER_BINDING_NORMAL 8     // xyz shading normal (interpolated vertex normals); w: uintBitsToFloat(material id)
 #define SGB_GBUFFER_BINDING_GEOMETRIC 9  // xyz geometric (face) normal; w: uintBitsToFloat(triangle id)
-#define SGB_GBUFFER_BINDING_BARY 10      // xy: barycentrics of v1, v2 (Embree's u, v); zw: 0
+#define SGB_GBUFFER_BINDING_BARY 10      // xy: barycentrics of v1, v2 (Embree's u, v); z: 1 where the camera sees the
+                                         // triangle's back (the normals were turned to face it), else 0; w: 0
 #define SGB_GBUFFER_ATTRIBUTE_BYTES 16   // per pixel and attribute
 
 SGB_GPU_BEGIN
