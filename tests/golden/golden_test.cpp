@@ -219,7 +219,7 @@ TEST_F(GoldenTest, DirectPaperScene) {
   EXPECT_FALSE(rot.passed) << "the paper scene with the environment turned 10 degrees passed: " << rot.message;
 }
 
-// Direct + indirect (issue 7, in progress): the paper scene, N_s 16 with the fallback, from the
+// Direct + indirect (issue 7): the paper scene, N_s 16 with the fallback, from the
 // same small bake (N_D 4). The sample sequence is fixed, so lavapipe repeats it bit for bit; the
 // paper mode (no fallback) must fail it (it drops 12-14% of the samples).
 TEST_F(GoldenTest, CombinedPaperScene) {

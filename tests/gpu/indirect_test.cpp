@@ -63,26 +63,32 @@ Scene floor_and_wall(bool glossy_floor = false, bool metal_wall = false) {
 
 class IndirectTest : public test::GpuTest {};
 
-TEST_F(IndirectTest, FloorBesideARedWallTurnsRed) {
-  const Scene scene = floor_and_wall();
+// Bakes the scene (maps at `resolution`, `terms` PCA terms) into the renderer, under a black
+// environment and one sun-like lobe from the -x side, 50 degrees up (it lights the wall's face and
+// the floor).
+void prepare(FrameRenderer& r, const Scene& scene, uint32_t resolution, uint32_t terms) {
   bake::BakeSettings bs;
-  bs.maps.resolution = 16;
-  bs.terms = 16;
+  bs.maps.resolution = resolution;
+  bs.terms = terms;
   const bake::BakeOutputs baked = bake::run_bake(scene, nullptr, bs);
   EnvironmentMap env;
   env.path = "black";
   env.radiance = ImageF(8, 4, 3);
-  FrameRenderer r(*context);
   r.set_environment(env);
   r.set_scene(scene);
   r.set_visibility(baked.visibility.resolution, baked.visibility.terms, baked.visibility.mean, baked.visibility.eigenvectors,
                    baked.visibility.coefficients);
   r.set_distance_maps(baked.parameters.map_resolution, baked.terms, baked.parameters.distance_scale, baked.mean,
                       baked.eigenvectors, baked.coefficients);
-  // A sun from the -x side, 50 degrees up: it lights the wall's face and the floor.
-  const glm::vec3 sun_axis = glm::normalize(glm::vec3(-0.64f, 0.77f, 0.0f));
-  const gpu::SgLightLobe sun{glm::vec4(sun_axis, 3000.0f), glm::vec4(2000.0f, 2000.0f, 2000.0f, 0.0f)};
+  const gpu::SgLightLobe sun{glm::vec4(glm::normalize(glm::vec3(-0.64f, 0.77f, 0.0f)), 3000.0f),
+                             glm::vec4(2000.0f, 2000.0f, 2000.0f, 0.0f)};
   r.set_light_lobes(std::span(&sun, 1));
+}
+
+TEST_F(IndirectTest, FloorBesideARedWallTurnsRed) {
+  const Scene scene = floor_and_wall();
+  FrameRenderer r(*context);
+  prepare(r, scene, 16, 16);
 
   FrameSettings s;
   s.width = s.height = 48;
@@ -136,23 +142,8 @@ TEST_F(IndirectTest, FloorBesideARedWallTurnsRed) {
 // more noise): the two must agree on average (every hit traced, so only the sampling differs).
 TEST_F(IndirectTest, SpecularLobeSamplingIsUnbiased) {
   const Scene scene = floor_and_wall(true);
-  bake::BakeSettings bs;
-  bs.maps.resolution = 8;
-  bs.terms = 4;
-  const bake::BakeOutputs baked = bake::run_bake(scene, nullptr, bs);
-  EnvironmentMap env;
-  env.path = "black";
-  env.radiance = ImageF(8, 4, 3);
   FrameRenderer r(*context);
-  r.set_environment(env);
-  r.set_scene(scene);
-  r.set_visibility(baked.visibility.resolution, baked.visibility.terms, baked.visibility.mean, baked.visibility.eigenvectors,
-                   baked.visibility.coefficients);
-  r.set_distance_maps(baked.parameters.map_resolution, baked.terms, baked.parameters.distance_scale, baked.mean,
-                      baked.eigenvectors, baked.coefficients);
-  const gpu::SgLightLobe sun{glm::vec4(glm::normalize(glm::vec3(-0.64f, 0.77f, 0.0f)), 3000.0f),
-                             glm::vec4(2000.0f, 2000.0f, 2000.0f, 0.0f)};
-  r.set_light_lobes(std::span(&sun, 1));
+  prepare(r, scene, 8, 4);
   FrameSettings s;
   s.width = s.height = 32;
   s.camera = Camera{{-1.6f, 1.2f, 0.0f}, {0.3f, 0.2f, 0.0f}, {0.0f, 1.0f, 0.0f}, 50.0f};
@@ -185,23 +176,8 @@ TEST_F(IndirectTest, SpecularLobeSamplingIsUnbiased) {
 // camera's direction instead of x_k -> x it fails too.)
 TEST_F(IndirectTest, GlossyHitsAreReevaluatedTowardTheGatheringPoint) {
   const Scene scene = floor_and_wall(false, true);
-  bake::BakeSettings bs;
-  bs.maps.resolution = 16;
-  bs.terms = 16;
-  const bake::BakeOutputs baked = bake::run_bake(scene, nullptr, bs);
-  EnvironmentMap env;
-  env.path = "black";
-  env.radiance = ImageF(8, 4, 3);
   FrameRenderer r(*context);
-  r.set_environment(env);
-  r.set_scene(scene);
-  r.set_visibility(baked.visibility.resolution, baked.visibility.terms, baked.visibility.mean, baked.visibility.eigenvectors,
-                   baked.visibility.coefficients);
-  r.set_distance_maps(baked.parameters.map_resolution, baked.terms, baked.parameters.distance_scale, baked.mean,
-                      baked.eigenvectors, baked.coefficients);
-  const gpu::SgLightLobe sun{glm::vec4(glm::normalize(glm::vec3(-0.64f, 0.77f, 0.0f)), 3000.0f),
-                             glm::vec4(2000.0f, 2000.0f, 2000.0f, 0.0f)};
-  r.set_light_lobes(std::span(&sun, 1));
+  prepare(r, scene, 16, 16);
   FrameSettings s;
   s.width = s.height = 48;
   s.shading = Shading::Indirect;
