@@ -22,5 +22,7 @@ sgb_add_shader_library(sgb_shaders
     vertex_visibility.comp
     sg_direct.comp
     sun_shadow.comp
-    indirect_gather.comp)
+    indirect_gather.comp
+    indirect_fallback.comp
+    indirect_resolve.comp)
 target_link_libraries(sgb_shaders PUBLIC glm::glm)

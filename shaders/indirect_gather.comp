@@ -17,9 +17,12 @@ layout(local_size_x = SGB_INDIRECT_GROUP_X, local_size_y = SGB_INDIRECT_GROUP_Y)
 layout(constant_id = SGB_INDIRECT_SPEC_OCTETS) const uint kOctets = 6u;
 layout(constant_id = SGB_INDIRECT_SPEC_FLAGS) const uint kFlags = 0u;
 const bool kFallback = (kFlags & SGB_INDIRECT_FLAG_FALLBACK) != 0u;
+const bool kDeferred = (kFlags & (SGB_INDIRECT_FLAG_FALLBACK | SGB_INDIRECT_FLAG_DEFERRED | SGB_INDIRECT_FLAG_TRACE_ALL)) ==
+                       (SGB_INDIRECT_FLAG_FALLBACK | SGB_INDIRECT_FLAG_DEFERRED);
 const bool kTraceAll = (kFlags & SGB_INDIRECT_FLAG_TRACE_ALL) != 0u;
 const bool kExact = (kFlags & SGB_INDIRECT_FLAG_EXACT) != 0u;
-const bool kGlossySampling = (kFlags & SGB_INDIRECT_FLAG_GLOSSY) != 0u && (kFlags & SGB_INDIRECT_FLAG_COSINE_ONLY) == 0u;
+// (One comparison each, no &&: glslang turns && of specialization constants into branches.)
+const bool kGlossySampling = (kFlags & (SGB_INDIRECT_FLAG_GLOSSY | SGB_INDIRECT_FLAG_COSINE_ONLY)) == SGB_INDIRECT_FLAG_GLOSSY;
 const bool kUniform = (kFlags & SGB_INDIRECT_FLAG_UNIFORM) != 0u;
 
 layout(binding = SGB_INDIRECT_BINDING_VERTICES) uniform samplerBuffer vertex_texels;
@@ -46,75 +49,35 @@ layout(std140, binding = SGB_INDIRECT_BINDING_LOBES) uniform Lobes { SgLightLobe
 layout(binding = SGB_INDIRECT_BINDING_TABLE) uniform samplerBuffer vis_table;
 layout(binding = SGB_INDIRECT_BINDING_SPEC_LOBE, rgba32f) uniform readonly image2D direct_spec_lobe;
 layout(binding = SGB_INDIRECT_BINDING_SPEC_COLOR, rgba32f) uniform readonly image2D direct_spec_color;
+layout(std430, binding = SGB_INDIRECT_BINDING_QUEUE) buffer Queue { uvec4 queue_header; uvec4 queue[]; };
+layout(binding = SGB_INDIRECT_BINDING_MASK, r32ui) uniform writeonly uimage2D out_mask;
 layout(push_constant, std430) uniform Params { IndirectParams params; };
 
 #define SGB_BVH_GROUP_SIZE (SGB_INDIRECT_GROUP_X * SGB_INDIRECT_GROUP_Y)
 #include "lib/bvh.glsl"
 
-// Object-space shading of a traced hit: the hit's albedo times its vertices' shadowed diffuse
-// irradiance, interpolated (plus its emission).
-vec3 specular_toward(vec3 n, vec3 wo, vec3 f0, float ndf_sharpness, float ndf_amplitude, uvec3 verts, vec3 w);
-vec2 ndf_lobe(float roughness);
-
-// Object-space shading of a traced hit: the hit's albedo times its vertices' shadowed diffuse
-// irradiance, interpolated (plus its emission); a glossy hit (glossy variant) adds its SG specular
-// light toward wo, the direction back to the gathering point.
-vec3 object_space_radiance(uint hit_tri, vec2 hit_uv, vec3 wo) {
-  uvec4 ht = scene_triangle(triangle_texels, hit_tri);
-  SceneMaterial hm = scene_material(material_texels, ht.w);
-  float hw = 1.0 - hit_uv.x - hit_uv.y;
-  vec3 e = hw * irradiance[ht.x].rgb + hit_uv.x * irradiance[ht.y].rgb + hit_uv.y * irradiance[ht.z].rgb;
-  float metallic = clamp(hm.emission_metallic.a, 0.0, 1.0);
-  vec3 l0 = hm.emission_metallic.rgb + (1.0 - metallic) * hm.base_color_roughness.rgb * 0.31830989 * e * params.env_intensity;
-  float roughness = clamp(hm.base_color_roughness.a, 0.0, 1.0);
-  if ((kFlags & SGB_INDIRECT_FLAG_GLOSSY) != 0u && (roughness < SGB_GLOSSY_ROUGHNESS || metallic > 0.0)) {
-    vec3 nh = hw * scene_vertex_normal(vertex_texels, ht.x) + hit_uv.x * scene_vertex_normal(vertex_texels, ht.y) +
-              hit_uv.y * scene_vertex_normal(vertex_texels, ht.z);
-    nh = sg_safe_normalize(nh, wo);
-    if (dot(nh, wo) < 0.0) nh = -nh;  // two-sided, as the G-buffer
-    vec2 ndf = ndf_lobe(roughness);
-    l0 += specular_toward(nh, wo, mix(vec3(0.04), hm.base_color_roughness.rgb, metallic), ndf.x, ndf.y, ht.xyz,
-                          vec3(hw, hit_uv));
-  }
-  return l0;
-}
+#include "lib/indirect_shading.glsl"
 
 vec4 coeff[2u * kOctets];
 
-// The SG specular light a glossy surface point reflects toward wo (unit, away from the surface):
-// sg-direct's specular term (shared/sg_direct.h) re-evaluated for that direction, each lobe's
-// visible part from the bake's SSDF at the lobe axis interpolated over the point's triangle
-// (corners `verts`, weights `w`). n: its shading normal; the GGX NDF as the SG (n, ndf_sharpness,
-// ndf_amplitude) warped to the incident domain for wo.
-vec3 specular_toward(vec3 n, vec3 wo, vec3 f0, float ndf_sharpness, float ndf_amplitude, uvec3 verts, vec3 w) {
-  float n_dot_v = max(dot(n, wo), 1e-4);
-  float alpha = sqrt(2.0 / max(ndf_sharpness, 2.0));
-  vec3 warp_axis = sg_safe_normalize(2.0 * dot(wo, n) * n - wo, n);
-  float warp_sharpness = sg_clamp_sharpness(ndf_sharpness / (4.0 * n_dot_v));
-  uint K = params.lobe_count;
-  vec3 spec = vec3(0.0);
-  for (uint k = 0u; k < K; ++k) {
-    vec4 ls = lobes[k].axis_sharpness;
-    vec3 p = sgb_env_rotate(ls.xyz, params.rotation_cos, -params.rotation_sin);
-    SgProduct sp = sg_product(warp_axis, warp_sharpness, p, ls.w);
-    float n_dot_l = dot(n, sp.axis);
-    if (n_dot_l <= 0.0) continue;
-    float inner = sg_inner_product(warp_axis, warp_sharpness, p, ls.w);
-    float ssdf = w.x * texelFetch(vis_table, int(verts.x * K + k)).y + w.y * texelFetch(vis_table, int(verts.y * K + k)).y +
-                 w.z * texelFetch(vis_table, int(verts.z * K + k)).y;
-    vec3 hs = sg_safe_normalize(wo + sp.axis, n);
-    spec += lobes[k].amplitude.rgb * schlick(f0, clamp(dot(wo, hs), 0.0, 1.0)) *
-            (smith_visibility(n_dot_l, n_dot_v, alpha) * n_dot_l * ndf_amplitude * inner * visible_part(sp.sharpness, ssdf));
+// f cos / pdf of sample direction l: the glTF BRDF (diffuse under the dielectric layer plus the
+// exact GGX D V F) over the sampling pdf (cosine cos / pi, uniform 1 / (2 pi), or the glossy
+// mixture's with the warped NDF's vMF).
+vec3 sample_throughput(vec3 l, vec3 v, vec3 n, float n_dot_v, vec3 f0, vec3 diffuse_albedo, float alpha, float p_spec,
+                       vec3 warp_axis, float warp_sharpness) {
+  vec3 hv = sg_safe_normalize(v + l, n);
+  float n_dot_l = max(dot(n, l), 0.0);
+  float n_dot_h = clamp(dot(n, hv), 0.0, 1.0);
+  float v_dot_h = clamp(dot(v, hv), 0.0, 1.0);
+  vec3 f = (vec3(1.0) - schlick(vec3(0.04), v_dot_h)) * diffuse_albedo +
+           schlick(f0, v_dot_h) * (ggx_ndf(n_dot_h, alpha) * smith_visibility(n_dot_l, n_dot_v, alpha));
+  float weight = kUniform ? 6.28318531 * n_dot_l : 3.14159265;
+  if (kGlossySampling && p_spec > 0.0) {
+    float p_hemi = kUniform ? 0.15915494 : n_dot_l * 0.31830989;
+    float pdf = p_spec * sg_vmf_pdf(l, warp_axis, warp_sharpness) + (1.0 - p_spec) * p_hemi;
+    weight = pdf > 0.0 ? n_dot_l / pdf : 0.0;
   }
-  return spec * params.env_intensity;
-}
-
-// The NDF lobe of a material's roughness, as sg-direct's: sharpness 2 / alpha^2 and the amplitude
-// that gives it unit projected area.
-vec2 ndf_lobe(float roughness) {
-  float a = max(roughness * roughness, 1e-3);
-  float l = sg_clamp_sharpness(2.0 / (a * a));
-  return vec2(l, l * l / (6.2831853 * (l + sg_expm1(-l))));
+  return f * weight;
 }
 
 vec4 unpack_low(uvec4 h) { return vec4(unpackHalf2x16(h.x), unpackHalf2x16(h.y)); }
@@ -144,6 +107,7 @@ void main() {
   if (tri == SGB_BVH_INVALID) {  // background: nothing to gather
     imageStore(out_indirect, pixel, vec4(0.0));
     imageStore(out_combined, pixel, direct);
+    if (kDeferred) imageStore(out_mask, pixel, uvec4(0u));
     return;
   }
   vec3 x = imageLoad(g_position, pixel).xyz;
@@ -158,6 +122,7 @@ void main() {
   if (bary.z > 0.5) {
     imageStore(out_indirect, pixel, vec4(0.0, 0.0, 0.0, 1.0));
     imageStore(out_combined, pixel, direct);
+    if (kDeferred) imageStore(out_mask, pixel, uvec4(0u));
     return;
   }
   SceneMaterial m = scene_material(material_texels, st.w);
@@ -205,7 +170,8 @@ void main() {
   vec2 shift = vec2(unit_float(ph), unit_float(pcg_hash(ph)));
   uint R = params.resolution;
   vec3 sum = vec3(0.0);
-  uint lost = 0u, fell_back = 0u;
+  uint lost = 0u, fell_back = 0u, queued = 0u;
+  float inv = 1.0 / float(params.samples);
   for (uint k = 0u; k < params.samples; ++k) {
     vec2 sq = square_sample(k, shift);
     // Cosine-weighted: the concentric disk lifted to the hemisphere (Malley). Its texel follows
@@ -309,6 +275,15 @@ void main() {
         }
       }
     }
+    if (kDeferred && !found) {
+      // Queued for indirect-fallback with its throughput; traced there with every lane busy.
+      ++fell_back;
+      queued |= 1u << k;
+      uint i = atomicAdd(queue_header.x, 1u);
+      vec3 t = sample_throughput(l, v, n, n_dot_v, f0, diffuse_albedo, alpha, p_spec, warp_axis, warp_sharpness) * inv;
+      queue[i] = uvec4((pixel_id << 5u) | k, packSnorm2x16(sgb_oct_encode(l)), packHalf2x16(t.rg), packHalf2x16(vec2(t.b, 0.0)));
+      continue;
+    }
     if (kFallback && !found) {
       if (hit_tri == SGB_BVH_INVALID) {
         float t_max = 1.0 / 0.0;
@@ -323,23 +298,10 @@ void main() {
       ++lost;
       continue;
     }
-    vec3 hv = sg_safe_normalize(v + l, n);
-    float n_dot_l = max(dot(n, l), 0.0);
-    float n_dot_h = clamp(dot(n, hv), 0.0, 1.0);
-    float v_dot_h = clamp(dot(v, hv), 0.0, 1.0);
-    vec3 f = (vec3(1.0) - schlick(vec3(0.04), v_dot_h)) * diffuse_albedo +
-             schlick(f0, v_dot_h) * (ggx_ndf(n_dot_h, alpha) * smith_visibility(n_dot_l, n_dot_v, alpha));
-    // f cos / pdf: cosine pdf cos / pi, uniform 1 / (2 pi), or the glossy mixture's.
-    float weight = kUniform ? 6.28318531 * n_dot_l : 3.14159265;
-    if (kGlossySampling && p_spec > 0.0) {
-      float p_hemi = kUniform ? 0.15915494 : n_dot_l * 0.31830989;
-      float pdf = p_spec * sg_vmf_pdf(l, warp_axis, warp_sharpness) + (1.0 - p_spec) * p_hemi;
-      weight = pdf > 0.0 ? n_dot_l / pdf : 0.0;
-    }
-    sum += radiance * f * weight;
+    sum += radiance * sample_throughput(l, v, n, n_dot_v, f0, diffuse_albedo, alpha, p_spec, warp_axis, warp_sharpness);
   }
-  float inv = 1.0 / float(params.samples);
   vec3 indirect = sum * inv;
+  if (kDeferred) imageStore(out_mask, pixel, uvec4(queued));
   // a: the share of samples that fell back (with the fallback) or were lost (paper mode).
   imageStore(out_indirect, pixel, vec4(indirect, float(kFallback ? fell_back : lost) * inv));
   imageStore(out_combined, pixel, vec4(direct.rgb + indirect, direct.a));

@@ -348,6 +348,7 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
       ip.specular_sampling = s.specular_sampling;
       ip.glossy_materials = any_glossy_;
       ip.uniform = s.uniform_hemisphere;
+      ip.deferred_fallback = s.deferred_fallback;
       ip.env_rotation_deg = s.env_rotation_deg;
       ip.lobe_count = lobe_count_;
       ip.env_intensity = s.env_intensity;

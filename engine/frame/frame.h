@@ -70,6 +70,7 @@ struct FrameSettings {
   bool exact_interpolation = false;  // indirect: the exact variant (each vertex's map in its own frame)
   bool specular_sampling = true;     // indirect: glossy materials also sample their SG lobe (false: a check)
   bool uniform_hemisphere = false;   // indirect: uniform hemisphere sampling (the paper's) instead of cosine-weighted
+  bool deferred_fallback = true;     // indirect: the fallback's rays in their own pass (N_s <= 32), else in place
 };
 
 struct FrameResult {

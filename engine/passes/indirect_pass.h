@@ -26,6 +26,9 @@ struct DistanceMapBuffers {
 };
 
 inline constexpr uint32_t kMaxDistanceTerms = 64;
+// The deferred fallback's queue and slots each fit one storage binding on every device (lavapipe's
+// maxStorageBufferRange); larger frames trace their fallback in place.
+inline constexpr uint64_t kMaxDeferredBytes = 128ull << 20;
 
 struct IndirectInputs {
   SceneBuffers scene;
@@ -53,6 +56,9 @@ struct IndirectParams {
   bool specular_sampling = true;  // glossy materials sample their SG lobe too (false: cosine only, a check)
   bool glossy_materials = true;   // the scene has glossy materials (false compiles their sampling out)
   bool uniform = false;           // uniform hemisphere sampling (the paper's) instead of cosine-weighted
+  // With the fallback and N_s <= 32: queue the samples the screen lacks and trace them in their
+  // own pass, every lane busy (false: trace them in place, a check and the way for larger N_s).
+  bool deferred_fallback = true;
   float env_intensity = 1.0f;
   float env_rotation_deg = 0.0f;
   uint32_t lobe_count = 0;

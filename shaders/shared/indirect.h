@@ -61,6 +61,43 @@
 #define SGB_INDIRECT_FLAG_COSINE_ONLY 8u  // glossy materials too sample the cosine only (a check of the mixture)
 #define SGB_INDIRECT_FLAG_GLOSSY 16u      // the scene has glossy materials (else their sampling code is compiled out)
 #define SGB_INDIRECT_FLAG_UNIFORM 32u     // uniform instead of cosine-weighted hemisphere sampling (the paper's choice)
+#define SGB_INDIRECT_FLAG_DEFERRED 64u    // with FALLBACK: the samples the screen lacks are queued for the
+                                          // indirect-fallback pass instead of traced in place (below)
+
+// The deferred fallback (N_s <= 32): indirect-gather appends each sample its screen lookup missed
+// to a queue (uvec4: pixel << 5 | k, the direction octahedral-encoded as two snorm16, the sample's
+// throughput f cos / (p N_s) as three halves) and sets bit k of the pixel's mask; it writes the
+// screen's part of the indirect light to indirect-partial. indirect-fallback traces the queue, all
+// lanes busy (traced in place, a lane that needs a ray keeps the 7 others of its group idle), and
+// writes each sample's radiance times its throughput to slot pixel * N_s + k; indirect-resolve adds
+// a pixel's slots in k order to its partial light: the result does not depend on the queue's order.
+#define SGB_INDIRECT_MAX_DEFERRED_SAMPLES 32u
+#define SGB_INDIRECT_BINDING_QUEUE 21       // gather: IndirectQueue, written (count by atomicAdd)
+#define SGB_INDIRECT_BINDING_MASK 22        // gather: r32ui, bit k set = sample k queued, written
+#define SGB_INDIRECT_QUEUE_HEADER_UVEC4 1   // the queue's first uvec4: x count
+
+// indirect-fallback bindings (push constants IndirectParams, specialization as the gather's)
+#define SGB_INDIRECT_FALLBACK_GROUP 64
+#define SGB_INDIRECT_FALLBACK_BINDING_QUEUE 0       // IndirectQueue, read
+#define SGB_INDIRECT_FALLBACK_BINDING_SLOTS 1       // vec4[W H N_s]: radiance times throughput of queued samples, written
+#define SGB_INDIRECT_FALLBACK_BINDING_POSITION 2    // gbuffer-position, read
+#define SGB_INDIRECT_FALLBACK_BINDING_GEOMETRIC 3   // gbuffer-geometric, read
+#define SGB_INDIRECT_FALLBACK_BINDING_VERTICES 4    // as the gather's
+#define SGB_INDIRECT_FALLBACK_BINDING_TRIANGLES 5
+#define SGB_INDIRECT_FALLBACK_BINDING_MATERIALS 6
+#define SGB_INDIRECT_FALLBACK_BINDING_IRRADIANCE 7
+#define SGB_INDIRECT_FALLBACK_BINDING_NODES 8
+#define SGB_INDIRECT_FALLBACK_BINDING_BVH_TRIS 9
+#define SGB_INDIRECT_FALLBACK_BINDING_LOBES 10
+#define SGB_INDIRECT_FALLBACK_BINDING_TABLE 11
+
+// indirect-resolve bindings (push constants IndirectParams)
+#define SGB_INDIRECT_RESOLVE_BINDING_PARTIAL 0    // indirect-partial, read
+#define SGB_INDIRECT_RESOLVE_BINDING_MASK 1       // the gather's mask, read
+#define SGB_INDIRECT_RESOLVE_BINDING_SLOTS 2      // indirect-fallback's slots, read
+#define SGB_INDIRECT_RESOLVE_BINDING_DIRECT 3     // direct-radiance, read
+#define SGB_INDIRECT_RESOLVE_BINDING_INDIRECT 4   // indirect-radiance, written
+#define SGB_INDIRECT_RESOLVE_BINDING_COMBINED 5   // combined-radiance, written
 
 // The most N_D the gather keeps in registers.
 #define SGB_INDIRECT_MAX_TERMS 64

@@ -5,6 +5,7 @@
 // gather nothing.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "bake/bake_service.h"
@@ -206,6 +207,25 @@ TEST_F(IndirectTest, GlossyHitsAreReevaluatedTowardTheGatheringPoint) {
   const double screen = strip_mean(r.render(s), &screen_fell_back);
   s.camera = Camera{{0.3f, 2.5f, 0.0f}, {0.3f, 0.0f, 0.0f}, {1.0f, 0.0f, 0.0f}, 40.0f};
   const double above = strip_mean(r.render(s), &above_fell_back);
+  // From above, at N_s 32, the fallback's samples are queued for the indirect-fallback pass;
+  // traced in place instead they must give the same light (the queue keeps the direction in
+  // 2 x 16 bits and the throughput in halves).
+  const auto ran_queue = [](const FrameResult& f) {
+    return std::any_of(f.report.passes.begin(), f.report.passes.end(),
+                       [](const graph::PassTiming& t) { return t.name == "indirect-fallback"; });
+  };
+  s.samples = 32;
+  double queued_fell_back = 0.0, in_place_fell_back = 0.0;
+  const FrameResult queued_frame = r.render(s);
+  EXPECT_TRUE(ran_queue(queued_frame)) << "N_s 32 with the fallback should run the indirect-fallback pass";
+  const double queued = strip_mean(queued_frame, &queued_fell_back);
+  s.deferred_fallback = false;
+  const FrameResult in_place_frame = r.render(s);
+  EXPECT_FALSE(ran_queue(in_place_frame));
+  const double in_place = strip_mean(in_place_frame, &in_place_fell_back);
+  EXPECT_GT(queued_fell_back, 0.1);
+  EXPECT_EQ(queued_fell_back, in_place_fell_back);
+  EXPECT_NEAR(queued, in_place, 2e-3 * in_place) << "queued " << queued << " against traced in place " << in_place;
   EXPECT_GT(screen, 0.05) << "no light from the metal wall: its specular light was not re-evaluated";
   EXPECT_LT(screen_fell_back, 0.5 * above_fell_back) << "the first camera should find the wall on screen";
   EXPECT_NEAR(screen, above, 0.15 * above) << "screen re-evaluation " << screen << " against object space " << above

@@ -1,0 +1,81 @@
+#ifndef SGB_LIB_INDIRECT_SHADING_GLSL
+#define SGB_LIB_INDIRECT_SHADING_GLSL
+// Shading of the indirect gather's hits, shared by indirect-gather and indirect-fallback (layout:
+// shared/indirect.h). The including shader declares triangle_texels, material_texels,
+// vertex_texels (lib/scene_texels.glsl), irradiance[], lobes[], vis_table, params (IndirectParams)
+// and kFlags, and includes shared/sg.h, shared/sg_direct.h, lib/gltf_brdf.glsl,
+// lib/sg_visibility.glsl and lib/environment.glsl.
+
+// Octahedral encoding of a unit vector into [-1, 1]^2 (the deferred fallback's queue stores it as
+// two snorm16: about 5e-5 rad).
+vec2 sgb_oct_sign(vec2 v) { return vec2(v.x >= 0.0 ? 1.0 : -1.0, v.y >= 0.0 ? 1.0 : -1.0); }
+vec2 sgb_oct_encode(vec3 v) {
+  vec2 p = v.xy / (abs(v.x) + abs(v.y) + abs(v.z));
+  return v.z >= 0.0 ? p : (1.0 - abs(p.yx)) * sgb_oct_sign(p);
+}
+vec3 sgb_oct_decode(vec2 e) {
+  vec3 v = vec3(e, 1.0 - abs(e.x) - abs(e.y));
+  if (v.z < 0.0) v.xy = (1.0 - abs(v.yx)) * sgb_oct_sign(v.xy);
+  return normalize(v);
+}
+
+// The SG specular light a glossy surface point reflects toward wo (unit, away from the surface):
+// sg-direct's specular term (shared/sg_direct.h) re-evaluated for that direction, each lobe's
+// visible part from the bake's SSDF at the lobe axis interpolated over the point's triangle
+// (corners `verts`, weights `w`). n: its shading normal; the GGX NDF as the SG (n, ndf_sharpness,
+// ndf_amplitude) warped to the incident domain for wo.
+vec3 specular_toward(vec3 n, vec3 wo, vec3 f0, float ndf_sharpness, float ndf_amplitude, uvec3 verts, vec3 w) {
+  float n_dot_v = max(dot(n, wo), 1e-4);
+  float alpha = sqrt(2.0 / max(ndf_sharpness, 2.0));
+  vec3 warp_axis = sg_safe_normalize(2.0 * dot(wo, n) * n - wo, n);
+  float warp_sharpness = sg_clamp_sharpness(ndf_sharpness / (4.0 * n_dot_v));
+  uint K = params.lobe_count;
+  vec3 spec = vec3(0.0);
+  for (uint k = 0u; k < K; ++k) {
+    vec4 ls = lobes[k].axis_sharpness;
+    vec3 p = sgb_env_rotate(ls.xyz, params.rotation_cos, -params.rotation_sin);
+    SgProduct sp = sg_product(warp_axis, warp_sharpness, p, ls.w);
+    float n_dot_l = dot(n, sp.axis);
+    if (n_dot_l <= 0.0) continue;
+    float inner = sg_inner_product(warp_axis, warp_sharpness, p, ls.w);
+    float ssdf = w.x * texelFetch(vis_table, int(verts.x * K + k)).y + w.y * texelFetch(vis_table, int(verts.y * K + k)).y +
+                 w.z * texelFetch(vis_table, int(verts.z * K + k)).y;
+    vec3 hs = sg_safe_normalize(wo + sp.axis, n);
+    spec += lobes[k].amplitude.rgb * schlick(f0, clamp(dot(wo, hs), 0.0, 1.0)) *
+            (smith_visibility(n_dot_l, n_dot_v, alpha) * n_dot_l * ndf_amplitude * inner * visible_part(sp.sharpness, ssdf));
+  }
+  return spec * params.env_intensity;
+}
+
+// The NDF lobe of a material's roughness, as sg-direct's: sharpness 2 / alpha^2 and the amplitude
+// that gives it unit projected area.
+vec2 ndf_lobe(float roughness) {
+  float a = max(roughness * roughness, 1e-3);
+  float l = sg_clamp_sharpness(2.0 / (a * a));
+  return vec2(l, l * l / (6.2831853 * (l + sg_expm1(-l))));
+}
+
+// Object-space shading of a traced hit: the hit's albedo times its vertices' shadowed diffuse
+// irradiance, interpolated (plus its emission); a glossy hit (glossy variant) adds its SG specular
+// light toward wo, the direction back to the gathering point.
+vec3 object_space_radiance(uint hit_tri, vec2 hit_uv, vec3 wo) {
+  uvec4 ht = scene_triangle(triangle_texels, hit_tri);
+  SceneMaterial hm = scene_material(material_texels, ht.w);
+  float hw = 1.0 - hit_uv.x - hit_uv.y;
+  vec3 e = hw * irradiance[ht.x].rgb + hit_uv.x * irradiance[ht.y].rgb + hit_uv.y * irradiance[ht.z].rgb;
+  float metallic = clamp(hm.emission_metallic.a, 0.0, 1.0);
+  vec3 l0 = hm.emission_metallic.rgb + (1.0 - metallic) * hm.base_color_roughness.rgb * 0.31830989 * e * params.env_intensity;
+  float roughness = clamp(hm.base_color_roughness.a, 0.0, 1.0);
+  if ((kFlags & SGB_INDIRECT_FLAG_GLOSSY) != 0u && (roughness < SGB_GLOSSY_ROUGHNESS || metallic > 0.0)) {
+    vec3 nh = hw * scene_vertex_normal(vertex_texels, ht.x) + hit_uv.x * scene_vertex_normal(vertex_texels, ht.y) +
+              hit_uv.y * scene_vertex_normal(vertex_texels, ht.z);
+    nh = sg_safe_normalize(nh, wo);
+    if (dot(nh, wo) < 0.0) nh = -nh;  // two-sided, as the G-buffer
+    vec2 ndf = ndf_lobe(roughness);
+    l0 += specular_toward(nh, wo, mix(vec3(0.04), hm.base_color_roughness.rgb, metallic), ndf.x, ndf.y, ht.xyz,
+                          vec3(hw, hit_uv));
+  }
+  return l0;
+}
+
+#endif
