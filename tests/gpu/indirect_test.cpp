@@ -36,7 +36,10 @@ void add_quad_grid(Scene& s, glm::vec3 origin, glm::vec3 du, glm::vec3 dv, uint3
 Scene floor_and_wall(bool glossy_floor = false, bool metal_wall = false) {
   Scene s;
   s.source = "floor-and-wall";
-  // Floor y = 0 from x, z in [-1, 1], normal +y (du x dv = +y); wall x = 0.6, facing -x.
+  // Floor y = 0 from x, z in [-1, 1], normal +y (du x dv = +y); wall x = 0.6, its normal +x: the
+  // camera and the sun (from -x) see its back, which the bake does not cover. sg-direct shades that
+  // side unshadowed; the object-space fallback shades a hit with its vertices' (front) irradiance,
+  // here 0, so in this scene the fallback adds nothing (NOTES.md, issue 7).
   add_quad_grid(s, {-1, 0, 1}, {2, 0, 0}, {0, 0, -2}, 24, 0);
   add_quad_grid(s, {0.6f, 0, 1}, {0, 0, -2}, {0, 1.2f, 0}, 16, 1);
   Material white, red;
