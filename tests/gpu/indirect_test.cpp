@@ -235,5 +235,30 @@ TEST_F(IndirectTest, GlossyHitsAreReevaluatedTowardTheGatheringPoint) {
                                            << " (fell back: " << screen_fell_back << " / " << above_fell_back << ")";
 }
 
+// The combined frame with the deferred fallback (queue reset, gather, indirect-fallback,
+// indirect-resolve) under synchronization validation: the graph's barriers leave nothing to report,
+// also on a second frame that finds its pooled resources.
+class SyncValidatedIndirectTest : public test::GpuTest {
+ protected:
+  bool synchronization_validation() const override { return true; }
+};
+
+TEST_F(SyncValidatedIndirectTest, DeferredFallbackFrameHasNoHazards) {
+  const Scene scene = floor_and_wall();
+  FrameRenderer r(*context);
+  prepare(r, scene, 8, 4);
+  FrameSettings s;
+  s.width = s.height = 24;
+  s.camera = Camera{{-1.6f, 1.2f, 0.0f}, {0.3f, 0.2f, 0.0f}, {0.0f, 1.0f, 0.0f}, 50.0f};
+  s.shading = Shading::Combined;
+  s.samples = 8;
+  for (int i = 0; i < 2; ++i) {
+    const FrameResult f = r.render(s);
+    ASSERT_TRUE(f.radiance);
+    EXPECT_TRUE(std::any_of(f.report.passes.begin(), f.report.passes.end(),
+                            [](const graph::PassTiming& t) { return t.name == "indirect-resolve"; }));
+  }
+}
+
 }  // namespace
 }  // namespace sgb
