@@ -10,12 +10,12 @@
 #include "shared/sg_direct.h"
 #include "shared/sg.h"
 #include "lib/gltf_brdf.glsl"
+#include "lib/sg_specular.glsl"
 #include "lib/scene_texels.glsl"
 #include "lib/sg_visibility.glsl"
 #include "lib/environment.glsl"
 
 layout(local_size_x = SGB_INDIRECT_FALLBACK_GROUP) in;
-layout(constant_id = SGB_INDIRECT_SPEC_OCTETS) const uint kOctets = 6u;  // unused here: the gather's specialization
 layout(constant_id = SGB_INDIRECT_SPEC_FLAGS) const uint kFlags = 0u;
 
 layout(std430, binding = SGB_INDIRECT_FALLBACK_BINDING_QUEUE) readonly buffer Queue { uvec4 queue_header; uvec4 queue[]; };

@@ -9,6 +9,7 @@
 #include "shared/sg_direct.h"  // SGB_GLOSSY_ROUGHNESS
 #include "shared/sg.h"
 #include "lib/gltf_brdf.glsl"
+#include "lib/sg_specular.glsl"
 #include "lib/scene_texels.glsl"
 #include "lib/sg_visibility.glsl"
 #include "lib/environment.glsl"
@@ -29,7 +30,6 @@ layout(binding = SGB_INDIRECT_BINDING_VERTICES) uniform samplerBuffer vertex_tex
 layout(binding = SGB_INDIRECT_BINDING_TRIANGLES) uniform usamplerBuffer triangle_texels;
 layout(binding = SGB_INDIRECT_BINDING_MATERIALS) uniform samplerBuffer material_texels;
 layout(binding = SGB_INDIRECT_BINDING_MEAN) uniform samplerBuffer map_mean;
-// A texel's N_D values padded to a multiple of 4 (zeros), read as vec4s: a quarter of the loads.
 // Eight half floats per texel: a texel's N_D basis values (a vertex's N_D coefficients) padded to
 // a multiple of 8 and read as kOctets uvec4s, half the fetches of float32.
 layout(binding = SGB_INDIRECT_BINDING_BASIS) uniform usamplerBuffer map_basis;
@@ -64,7 +64,7 @@ vec4 coeff[2u * kOctets];
 // exact GGX D V F) over the sampling pdf (cosine cos / pi, uniform 1 / (2 pi), or the glossy
 // mixture's with the warped NDF's vMF).
 vec3 sample_throughput(vec3 l, vec3 v, vec3 n, float n_dot_v, vec3 f0, vec3 diffuse_albedo, float alpha, float p_spec,
-                       vec3 warp_axis, float warp_sharpness) {
+                       SgWarpedNdf warp) {
   vec3 hv = sg_safe_normalize(v + l, n);
   float n_dot_l = max(dot(n, l), 0.0);
   float n_dot_h = clamp(dot(n, hv), 0.0, 1.0);
@@ -74,7 +74,7 @@ vec3 sample_throughput(vec3 l, vec3 v, vec3 n, float n_dot_v, vec3 f0, vec3 diff
   float weight = kUniform ? 6.28318531 * n_dot_l : 3.14159265;
   if (kGlossySampling && p_spec > 0.0) {
     float p_hemi = kUniform ? 0.15915494 : n_dot_l * 0.31830989;
-    float pdf = p_spec * sg_vmf_pdf(l, warp_axis, warp_sharpness) + (1.0 - p_spec) * p_hemi;
+    float pdf = p_spec * sg_vmf_pdf(l, warp.axis, warp.sharpness) + (1.0 - p_spec) * p_hemi;
     weight = pdf > 0.0 ? n_dot_l / pdf : 0.0;
   }
   return f * weight;
@@ -101,13 +101,14 @@ vec2 square_sample(uint k, vec2 shift) {
 void main() {
   ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
   if (pixel.x >= int(params.width) || pixel.y >= int(params.height)) return;
-  vec4 direct = imageLoad(direct_total, pixel);
+  // Deferred, indirect-resolve writes direct + indirect; here only the screen's part.
+  vec4 direct = kDeferred ? vec4(0.0) : imageLoad(direct_total, pixel);
   vec4 ng_tri = imageLoad(g_geometric, pixel);
   uint tri = floatBitsToUint(ng_tri.w);
   if (tri == SGB_BVH_INVALID) {  // background: nothing to gather
     imageStore(out_indirect, pixel, vec4(0.0));
-    imageStore(out_combined, pixel, direct);
     if (kDeferred) imageStore(out_mask, pixel, uvec4(0u));
+    else imageStore(out_combined, pixel, direct);
     return;
   }
   vec3 x = imageLoad(g_position, pixel).xyz;
@@ -121,8 +122,8 @@ void main() {
   // the unbaked side.
   if (bary.z > 0.5) {
     imageStore(out_indirect, pixel, vec4(0.0, 0.0, 0.0, 1.0));
-    imageStore(out_combined, pixel, direct);
     if (kDeferred) imageStore(out_mask, pixel, uvec4(0u));
+    else imageStore(out_combined, pixel, direct);
     return;
   }
   SceneMaterial m = scene_material(material_texels, st.w);
@@ -137,12 +138,10 @@ void main() {
   // Glossy materials (as sg-direct's: roughness < SGB_GLOSSY_ROUGHNESS or any metallic) also
   // sample their specular lobe: the GGX NDF as an SG warped to the incident domain.
   float p_spec = 0.0;
-  vec3 warp_axis = n;
-  float warp_sharpness = 1.0;
+  SgWarpedNdf warp = SgWarpedNdf(n, 1.0);
   if (kGlossySampling && (roughness < SGB_GLOSSY_ROUGHNESS || metallic > 0.0)) {
     p_spec = 0.5;
-    warp_axis = sg_safe_normalize(2.0 * dot(v, n) * n - v, n);
-    warp_sharpness = sg_clamp_sharpness(2.0 / (alpha * alpha) / (4.0 * n_dot_v));
+    warp = sg_warp_ndf(n, v, n_dot_v, sg_ndf_lobe(alpha).x);
   }
 
   // The fast variant interpolates the three vertices' coefficients once; its map frame is the
@@ -196,7 +195,7 @@ void main() {
     if (kGlossySampling && p_spec > 0.0) {
       uint h = pcg_hash(pixel_id ^ pcg_hash(k * 0x9E3779B9u + params.seed));
       if (unit_float(pcg_hash(h ^ 0x68E31DA4u)) < p_spec) {
-        l = sg_sample_vmf(warp_axis, warp_sharpness, vec2(unit_float(h), unit_float(pcg_hash(h))));
+        l = sg_sample_vmf(warp.axis, warp.sharpness, vec2(unit_float(h), unit_float(pcg_hash(h))));
         local = to_local * l;
         map_s = sgb_hemisphere_coordinate(local);
       }
@@ -280,7 +279,7 @@ void main() {
       ++fell_back;
       queued |= 1u << k;
       uint i = atomicAdd(queue_header.x, 1u);
-      vec3 t = sample_throughput(l, v, n, n_dot_v, f0, diffuse_albedo, alpha, p_spec, warp_axis, warp_sharpness) * inv;
+      vec3 t = sample_throughput(l, v, n, n_dot_v, f0, diffuse_albedo, alpha, p_spec, warp) * inv;
       queue[i] = uvec4((pixel_id << 5u) | k, packSnorm2x16(sgb_oct_encode(l)), packHalf2x16(t.rg), packHalf2x16(vec2(t.b, 0.0)));
       continue;
     }
@@ -298,11 +297,11 @@ void main() {
       ++lost;
       continue;
     }
-    sum += radiance * sample_throughput(l, v, n, n_dot_v, f0, diffuse_albedo, alpha, p_spec, warp_axis, warp_sharpness);
+    sum += radiance * sample_throughput(l, v, n, n_dot_v, f0, diffuse_albedo, alpha, p_spec, warp);
   }
   vec3 indirect = sum * inv;
   if (kDeferred) imageStore(out_mask, pixel, uvec4(queued));
   // a: the share of samples that fell back (with the fallback) or were lost (paper mode).
   imageStore(out_indirect, pixel, vec4(indirect, float(kFallback ? fell_back : lost) * inv));
-  imageStore(out_combined, pixel, vec4(direct.rgb + indirect, direct.a));
+  if (!kDeferred) imageStore(out_combined, pixel, vec4(direct.rgb + indirect, direct.a));
 }

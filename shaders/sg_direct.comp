@@ -16,6 +16,7 @@
 #include "shared/gbuffer.h"
 #include "shared/sg.h"
 #include "lib/gltf_brdf.glsl"
+#include "lib/sg_specular.glsl"
 #include "shared/sg_direct.h"
 #include "lib/environment.glsl"
 #include "lib/sg_visibility.glsl"
@@ -47,8 +48,9 @@ layout(push_constant, std430) uniform Params { SgDirectParams params; };
 
 
 // The pixel's shading state, shared by the three lobe loops below.
-vec3 px_n, px_v, px_f0, px_warp_axis;
-float px_n_dot_v, px_alpha, px_warp_sharpness, px_ndf_amplitude;
+vec3 px_n, px_v, px_f0;
+float px_n_dot_v, px_alpha, px_ndf_amplitude;
+SgWarpedNdf px_warp;
 bool px_specular, px_rough_specular;
 vec3 acc_diffuse, acc_spec, acc_rough;
 
@@ -86,15 +88,9 @@ void add_lobe(uint k, vec2 vis, const uint kind) {
     acc_rough += a * schlick(px_f0, v_dot_h) * (ggx * smith_visibility(n_dot_q, px_n_dot_v, px_alpha) * cosine * vis_d);
   }
   if (kSpecular && px_specular) {
-    SgProduct sp = sg_product(px_warp_axis, px_warp_sharpness, p, lambda);
-    float n_dot_l = dot(n, sp.axis);
-    if (n_dot_l > 0.0) {
-      float inner = sg_inner_product(px_warp_axis, px_warp_sharpness, p, lambda);
-      float vis_s = kind == 0u ? vis.y : visible_part(sp.sharpness, vis.y);
-      vec3 hs = sg_safe_normalize(v + sp.axis, n);
-      vec3 fresnel_s = schlick(px_f0, clamp(dot(v, hs), 0.0, 1.0));
-      acc_spec += a * fresnel_s * (smith_visibility(n_dot_l, px_n_dot_v, px_alpha) * n_dot_l * px_ndf_amplitude * inner * vis_s);
-    }
+    float product_sharpness;
+    vec3 s = sg_specular_lobe(n, v, px_n_dot_v, px_f0, px_alpha, px_ndf_amplitude, px_warp, p, lambda, a, product_sharpness);
+    acc_spec += s * (kind == 0u ? vis.y : visible_part(product_sharpness, vis.y));
   }
 }
 
@@ -135,13 +131,10 @@ void main() {
   px_f0 = mix(vec3(0.04), base, metallic);
   vec3 diffuse_albedo = (1.0 - metallic) * base * 0.31830989;
   px_alpha = max(roughness * roughness, 1e-3);
-  float ndf_sharpness = sg_clamp_sharpness(2.0 / (px_alpha * px_alpha));
-  // Amplitude normalised so that the SG NDF's projected area is 1 over the hemisphere, as the GGX
-  // NDF's is: 2 pi mu (1/l - (1 - e^-l)/l^2) = 1. The peak-matched 1 / (pi alpha^2) keeps only 57%
-  // of the energy at alpha = 1 and 93% at alpha = 0.36; the two agree as alpha -> 0.
-  px_ndf_amplitude = ndf_sharpness * ndf_sharpness / (6.2831853 * (ndf_sharpness + sg_expm1(-ndf_sharpness)));
-  px_warp_axis = sg_safe_normalize(2.0 * dot(v, n) * n - v, n);
-  px_warp_sharpness = sg_clamp_sharpness(ndf_sharpness / (4.0 * px_n_dot_v));
+  vec2 ndf = sg_ndf_lobe(px_alpha);
+  float ndf_sharpness = ndf.x;
+  px_ndf_amplitude = ndf.y;
+  px_warp = sg_warp_ndf(n, v, px_n_dot_v, ndf_sharpness);
   acc_diffuse = vec3(0.0);
   acc_spec = vec3(0.0);
   acc_rough = vec3(0.0);

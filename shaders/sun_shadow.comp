@@ -1,5 +1,5 @@
 #version 460
-// sun-shadow: for the lobes at least params.traced_sharpness sharp among the first 32 (a sun), one
+// sun-shadow: for the traced lobes (the first params.traced_count, at most 32: a sun), one
 // shadow ray per pixel toward the lobe's axis through the BVH; bit k of the R32UI mask is set when
 // lobe k is occluded (layout: shared/sg_direct.h). Its own pass so that the traversal's code stays
 // out of sg-direct's lobe loop: inside that shader it slowed every lobe down (311 against 160 ms

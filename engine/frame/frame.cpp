@@ -36,16 +36,11 @@ std::vector<float> pad_rows(std::span<const float> values, uint32_t terms, uint3
   return out;
 }
 
-// Rows of `terms` floats as half floats, each row padded with zeros to `padded` (even) values, two
-// halves per uint (the lower one first, as GLSL's unpackHalf2x16 reads them).
-std::vector<uint32_t> pack_halves(std::span<const float> values, uint32_t terms, uint32_t padded) {
-  const size_t rows = values.size() / terms;
-  std::vector<uint32_t> packed(rows * padded / 2, 0u);
-  for (size_t r = 0; r < rows; ++r)
-    for (uint32_t j = 0; j < terms; j += 2) {
-      const float lo = values[r * terms + j], hi = j + 1 < terms ? values[r * terms + j + 1] : 0.0f;
-      packed[(r * padded + j) / 2] = glm::packHalf2x16(glm::vec2(lo, hi));
-    }
+// An even number of floats as half floats, two per uint (the lower one first, as GLSL's
+// unpackHalf2x16 reads them).
+std::vector<uint32_t> pack_halves(std::span<const float> values) {
+  std::vector<uint32_t> packed(values.size() / 2);
+  for (size_t i = 0; i < packed.size(); ++i) packed[i] = glm::packHalf2x16(glm::vec2(values[2 * i], values[2 * i + 1]));
   return packed;
 }
 
@@ -197,8 +192,8 @@ void FrameRenderer::set_distance_maps(uint32_t resolution, uint32_t terms, float
   // the gather reads them as uvec4s of 8 halves.
   const uint32_t padded = (terms + 7) / 8 * 8;
   const std::vector<float> transposed = texel_major(eigenvectors, terms, texels);
-  const std::vector<uint32_t> basis = pack_halves(transposed, terms, padded);
-  const std::vector<uint32_t> coeffs = pack_halves(coefficients, terms, padded);
+  const std::vector<uint32_t> basis = pack_halves(pad_rows(transposed, terms, padded));
+  const std::vector<uint32_t> coeffs = pack_halves(pad_rows(coefficients, terms, padded));
   map_mean_ = passes::PersistentBuffer::upload(executor_, "map-mean", mean.data(), mean.size_bytes(), VK_FORMAT_R32_SFLOAT);
   map_basis_ = passes::PersistentBuffer::upload(executor_, "map-basis", basis.data(), basis.size() * sizeof(uint32_t),
                                                 VK_FORMAT_R32G32B32A32_UINT);
@@ -323,7 +318,6 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
     dp.cosine = s.cosine;
     dp.specular = specular;
     dp.shadows = shadows;
-    dp.traced_sharpness = s.traced_shadow_sharpness;
     for (uint32_t k = 0; k < lobe_count_; ++k) {
       if (k < 32 && s.traced_shadow_sharpness > 0.0f && lobe_sharpness_[k] >= s.traced_shadow_sharpness) dp.traced_count = k + 1;
       if (lobe_sharpness_[k] >= SGB_BROAD_LOBE_SHARPNESS) dp.sharp_end = k + 1;

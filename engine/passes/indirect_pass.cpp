@@ -26,7 +26,6 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
   push.width = p.width;
   push.height = p.height;
   push.samples = p.samples;
-  push.terms = in.maps.terms;
   push.resolution = in.maps.resolution;
   push.distance_scale = in.maps.distance_scale;
   push.miss_below = in.maps.miss_below;
@@ -80,7 +79,9 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
       mask = b.write(b.create("indirect-fallback-mask", ImageDesc{1, 1, ImageFormat::R32UI}));
     }
     const ImageHandle indirect_image = deferred ? partial : b.write(b.create("indirect-radiance", desc));
-    const ImageHandle combined_image = b.write(b.create(deferred ? "combined-partial" : "combined-radiance", desc));
+    // Deferred, the gather writes no combined image (indirect-resolve does): the binding gets the
+    // partial image's view, which the compiled shader never stores to through it.
+    const ImageHandle combined_image = deferred ? partial : b.write(b.create("combined-radiance", desc));
     if (!deferred) {
       out.indirect = indirect_image;
       out.combined = combined_image;

@@ -72,14 +72,13 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
   push.width = p.width;
   push.height = p.height;
   push.lobe_count = p.lobe_count;
-  push.traced_sharpness = p.traced_sharpness;
   push.traced_count = p.traced_count;
   push.sharp_end = p.sharp_end;
   if (p.traced_count > 32 || p.traced_count > p.sharp_end || p.sharp_end > p.lobe_count)
     throw Error(fmt::format("sg-direct: lobe ranges traced {} / sharp {} / all {} are out of order", p.traced_count,
                             p.sharp_end, p.lobe_count));
-  push.flags = uint32_t(p.cosine) | (shadows ? SGB_SG_DIRECT_FLAG_SHADOWS : 0u) | (p.specular ? SGB_SG_DIRECT_FLAG_SPECULAR : 0u);
-  const vk::Specialization spec{push.flags};
+  const vk::Specialization spec{uint32_t(p.cosine) | (shadows ? SGB_SG_DIRECT_FLAG_SHADOWS : 0u) |
+                                (p.specular ? SGB_SG_DIRECT_FLAG_SPECULAR : 0u)};
 
   // sun-shadow: the traced lobes' shadow rays into a bit mask (all zero without traced lobes).
   ImageHandle sun_mask;

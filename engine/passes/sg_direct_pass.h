@@ -2,7 +2,7 @@
 // The SG direct-lighting passes (issue 6; layouts and formulas in shaders/shared/sg_direct.h):
 //   "vertex-visibility": the baked SSDF per vertex and environment lobe (a table the renderer keeps
 //     between frames while the scene, the bake, the lobes and the rotation stay the same);
-//   "sun-shadow": the traced lobes' shadow rays (SgDirectParams::traced_sharpness) into a bit mask;
+//   "sun-shadow": the traced lobes' shadow rays (SgDirectParams::traced_count) into a bit mask;
 //   "sg-direct": per pixel of the G-buffer, the lobes against the SG BRDF, shadowed by the table,
 //     into storage images: diffuse direct radiance, the specular NDF lobe, the specular colour,
 //     and the total direct radiance (the background where nothing was hit).
@@ -68,9 +68,8 @@ struct SgDirectParams {
   CosineMode cosine = CosineMode::Accurate;
   bool specular = true;
   bool shadows = true;   // `table` holds the bake's SSDF; false: every lobe unshadowed
-  float traced_sharpness = 0.0f;  // > 0: lobes at least this sharp are shadowed by a ray per pixel (BVH)
   // The lobes ordered by sharpness, sharpest first (FrameRenderer::set_light_lobes): the first
-  // traced_count (at most 32) are traced, those before sharp_end have sharpness >=
+  // traced_count (at most 32) are shadowed by a ray per pixel (BVH), those before sharp_end have sharpness >=
   // SGB_BROAD_LOBE_SHARPNESS, the rest are broad.
   uint32_t traced_count = 0;
   uint32_t sharp_end = 0;

@@ -4,7 +4,7 @@
 // shared/indirect.h). The including shader declares triangle_texels, material_texels,
 // vertex_texels (lib/scene_texels.glsl), irradiance[], lobes[], vis_table, params (IndirectParams)
 // and kFlags, and includes shared/sg.h, shared/sg_direct.h, lib/gltf_brdf.glsl,
-// lib/sg_visibility.glsl and lib/environment.glsl.
+// lib/sg_specular.glsl, lib/sg_visibility.glsl and lib/environment.glsl.
 
 // Octahedral encoding of a unit vector into [-1, 1]^2 (the deferred fallback's queue stores it as
 // two snorm16: about 5e-5 rad).
@@ -27,32 +27,19 @@ vec3 sgb_oct_decode(vec2 e) {
 vec3 specular_toward(vec3 n, vec3 wo, vec3 f0, float ndf_sharpness, float ndf_amplitude, uvec3 verts, vec3 w) {
   float n_dot_v = max(dot(n, wo), 1e-4);
   float alpha = sqrt(2.0 / max(ndf_sharpness, 2.0));
-  vec3 warp_axis = sg_safe_normalize(2.0 * dot(wo, n) * n - wo, n);
-  float warp_sharpness = sg_clamp_sharpness(ndf_sharpness / (4.0 * n_dot_v));
+  SgWarpedNdf warp = sg_warp_ndf(n, wo, n_dot_v, ndf_sharpness);
   uint K = params.lobe_count;
   vec3 spec = vec3(0.0);
   for (uint k = 0u; k < K; ++k) {
     vec4 ls = lobes[k].axis_sharpness;
     vec3 p = sgb_env_rotate(ls.xyz, params.rotation_cos, -params.rotation_sin);
-    SgProduct sp = sg_product(warp_axis, warp_sharpness, p, ls.w);
-    float n_dot_l = dot(n, sp.axis);
-    if (n_dot_l <= 0.0) continue;
-    float inner = sg_inner_product(warp_axis, warp_sharpness, p, ls.w);
+    float product_sharpness;
+    vec3 s = sg_specular_lobe(n, wo, n_dot_v, f0, alpha, ndf_amplitude, warp, p, ls.w, lobes[k].amplitude.rgb, product_sharpness);
     float ssdf = w.x * texelFetch(vis_table, int(verts.x * K + k)).y + w.y * texelFetch(vis_table, int(verts.y * K + k)).y +
                  w.z * texelFetch(vis_table, int(verts.z * K + k)).y;
-    vec3 hs = sg_safe_normalize(wo + sp.axis, n);
-    spec += lobes[k].amplitude.rgb * schlick(f0, clamp(dot(wo, hs), 0.0, 1.0)) *
-            (smith_visibility(n_dot_l, n_dot_v, alpha) * n_dot_l * ndf_amplitude * inner * visible_part(sp.sharpness, ssdf));
+    spec += s * visible_part(product_sharpness, ssdf);
   }
   return spec * params.env_intensity;
-}
-
-// The NDF lobe of a material's roughness, as sg-direct's: sharpness 2 / alpha^2 and the amplitude
-// that gives it unit projected area.
-vec2 ndf_lobe(float roughness) {
-  float a = max(roughness * roughness, 1e-3);
-  float l = sg_clamp_sharpness(2.0 / (a * a));
-  return vec2(l, l * l / (6.2831853 * (l + sg_expm1(-l))));
 }
 
 // Object-space shading of a traced hit: the hit's albedo times its vertices' shadowed diffuse
@@ -71,7 +58,7 @@ vec3 object_space_radiance(uint hit_tri, vec2 hit_uv, vec3 wo) {
               hit_uv.y * scene_vertex_normal(vertex_texels, ht.z);
     nh = sg_safe_normalize(nh, wo);
     if (dot(nh, wo) < 0.0) nh = -nh;  // two-sided, as the G-buffer
-    vec2 ndf = ndf_lobe(roughness);
+    vec2 ndf = sg_ndf_lobe(max(roughness * roughness, 1e-3));
     l0 += specular_toward(nh, wo, mix(vec3(0.04), hm.base_color_roughness.rgb, metallic), ndf.x, ndf.y, ht.xyz,
                           vec3(hw, hit_uv));
   }

@@ -99,8 +99,6 @@
 #define SGB_INDIRECT_RESOLVE_BINDING_INDIRECT 4   // indirect-radiance, written
 #define SGB_INDIRECT_RESOLVE_BINDING_COMBINED 5   // combined-radiance, written
 
-// The most N_D the gather keeps in registers.
-#define SGB_INDIRECT_MAX_TERMS 64
 
 SGB_GPU_BEGIN
 struct IndirectParams {
@@ -108,7 +106,7 @@ struct IndirectParams {
   uint width;
   uint height;
   uint samples;            // N_s
-  uint terms;              // N_D
+  uint pad_terms;          // (N_D is the specialization constant SGB_INDIRECT_SPEC_OCTETS)
   uint resolution;         // R of the distance maps
   float distance_scale;    // s of the encoding y = s / (s + d)
   float miss_below;        // encoded values at or below this are misses (sgb_miss_threshold)

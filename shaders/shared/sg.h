@@ -177,9 +177,12 @@ SGB_INLINE SgProduct sg_product(vec3 p1, float l1, vec3 p2, float l2) {
 
 // The integral over the sphere of G1 G2 (unit amplitudes): 2 pi mu' (1 - e^{-2 lambda'}) / lambda'
 // with the product's lambda' and mu'; no sinh, so nothing overflows (METHOD.md 4).
-SGB_INLINE float sg_inner_product(vec3 p1, float l1, vec3 p2, float l2) {
-  SgProduct q = sg_product(p1, l1, p2, l2);
+// sg_product_integral takes a product already formed (for callers that also need its axis).
+SGB_INLINE float sg_product_integral(SgProduct q) {
   return 6.28318531f * exp(q.log_amplitude) * (-sg_expm1(-2.0f * q.sharpness) / q.sharpness);
+}
+SGB_INLINE float sg_inner_product(vec3 p1, float l1, vec3 p2, float l2) {
+  return sg_product_integral(sg_product(p1, l1, p2, l2));
 }
 
 // Its logarithm, for chains of products that underflow.

@@ -12,7 +12,7 @@
 //   the lobe's product with the BRDF's SGs, each lobe shadowed by the SSDF interpolated across the
 //   triangle with the barycentrics (signed angles interpolate without ghosting; the visible part of
 //   a lobe around axis q is its hemispherical integral with cos = sin(SSDF(q)), METHOD 3.5).
-//   Optionally (traced_sharpness > 0) the lobes at least that sharp (a sun, among the first 32) are
+//   Optionally (FrameSettings::traced_shadow_sharpness > 0) the lobes at least that sharp (a sun, the first 32 at most) are
 //   shadowed instead by one ray per pixel toward the lobe's axis through the BVH ("sun-shadow",
 //   shaders/sun_shadow.comp, into a bit mask): a per-pixel hard shadow where the per-vertex
 //   visibility can only place the boundary to within a triangle.
@@ -113,8 +113,8 @@ struct SgDirectParams {
   uint width;
   uint height;
   uint lobe_count;
-  uint flags;               // cosine mode | SHADOWS | SPECULAR
-  float traced_sharpness;   // lobes at least this sharp get a shadow ray toward their axis instead of the bake's visibility; 0: none
+  uint pad0;                // (the variant, cosine mode | SHADOWS | SPECULAR, is sg-direct's specialization constant 0)
+  uint pad1;
   uint traced_count;        // the lobes are ordered by sharpness, sharpest first: [0, traced_count) are traced (at most 32)
   uint sharp_end;           // [traced_count, sharp_end): sharpness >= SGB_BROAD_LOBE_SHARPNESS; the rest are broad
   uint pad2;

@@ -67,6 +67,10 @@ Scene floor_and_wall(bool glossy_floor = false, bool metal_wall = false) {
 
 class IndirectTest : public test::GpuTest {};
 
+bool ran_pass(const FrameResult& f, const std::string& name) {
+  return std::any_of(f.report.passes.begin(), f.report.passes.end(), [&](const graph::PassTiming& t) { return t.name == name; });
+}
+
 // Bakes the scene (maps at `resolution`, `terms` PCA terms) into the renderer, under a black
 // environment and one sun-like lobe from the -x side, 50 degrees up (it lights the wall's face and
 // the floor).
@@ -213,18 +217,14 @@ TEST_F(IndirectTest, GlossyHitsAreReevaluatedTowardTheGatheringPoint) {
   // From above, at N_s 32, the fallback's samples are queued for the indirect-fallback pass;
   // traced in place instead they must give the same light (the queue keeps the direction in
   // 2 x 16 bits and the throughput in halves).
-  const auto ran_queue = [](const FrameResult& f) {
-    return std::any_of(f.report.passes.begin(), f.report.passes.end(),
-                       [](const graph::PassTiming& t) { return t.name == "indirect-fallback"; });
-  };
   s.samples = 32;
   double queued_fell_back = 0.0, in_place_fell_back = 0.0;
   const FrameResult queued_frame = r.render(s);
-  EXPECT_TRUE(ran_queue(queued_frame)) << "N_s 32 with the fallback should run the indirect-fallback pass";
+  EXPECT_TRUE(ran_pass(queued_frame, "indirect-fallback")) << "N_s 32 with the fallback should run the indirect-fallback pass";
   const double queued = strip_mean(queued_frame, &queued_fell_back);
   s.deferred_fallback = false;
   const FrameResult in_place_frame = r.render(s);
-  EXPECT_FALSE(ran_queue(in_place_frame));
+  EXPECT_FALSE(ran_pass(in_place_frame, "indirect-fallback"));
   const double in_place = strip_mean(in_place_frame, &in_place_fell_back);
   EXPECT_GT(queued_fell_back, 0.1);
   EXPECT_EQ(queued_fell_back, in_place_fell_back);
@@ -255,8 +255,7 @@ TEST_F(SyncValidatedIndirectTest, DeferredFallbackFrameHasNoHazards) {
   for (int i = 0; i < 2; ++i) {
     const FrameResult f = r.render(s);
     ASSERT_TRUE(f.radiance);
-    EXPECT_TRUE(std::any_of(f.report.passes.begin(), f.report.passes.end(),
-                            [](const graph::PassTiming& t) { return t.name == "indirect-resolve"; }));
+    EXPECT_TRUE(ran_pass(f, "indirect-resolve"));
   }
 }
 
