@@ -40,6 +40,8 @@ add_library(sgb_engine STATIC
   passes/indirect_pass.cpp
   scene/manifest.cpp
   scene/camera.cpp
+  scene/camera_animation.cpp
+  scene/sequence.cpp
   scene/gltf_loader.cpp
   scene/bvh.cpp
   scene/embree_scene.cpp

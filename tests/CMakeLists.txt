@@ -42,6 +42,10 @@ target_compile_options(gltf_corpus_asan PRIVATE ${SGB_SANITIZE_FLAGS} -g)
 target_link_options(gltf_corpus_asan PRIVATE ${SGB_SANITIZE_FLAGS})
 gtest_discover_tests(gltf_corpus_asan TEST_PREFIX "asan." PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
 
+# The glTF camera animation (issue 8): samplers against hand-computed values, and the loader's checks.
+sgb_add_test(camera_animation_test unit unit/camera_animation_test.cpp)
+target_link_libraries(camera_animation_test PRIVATE sgb_engine)
+
 sgb_add_test(bvh_test unit unit/bvh_test.cpp)
 target_link_libraries(bvh_test PRIVATE sgb_engine)
 

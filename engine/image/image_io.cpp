@@ -1,7 +1,10 @@
 #include "image/image_io.h"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <unistd.h>
+
+#include <cerrno>
 
 #include <OpenImageIO/imageio.h>
 #include <fmt/format.h>
@@ -222,6 +225,28 @@ void write_exr(const std::string& path, const ImageF& image, const std::vector<I
 
   AtomicFile file(path, "EXR");
   write_with_oiio(file, "openexr", spec, OIIO::TypeFloat, image.texels.data());
+}
+
+uint32_t remove_stale_temporaries(const std::string& target) {
+  const fs::path parent = fs::path(target).parent_path();
+  const fs::path folder = parent.empty() ? fs::path(".") : parent;
+  const std::string prefix = fs::path(target).filename().string() + ".tmp-";
+  uint32_t removed = 0;
+  std::error_code ec;
+  for (fs::directory_iterator it(folder, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.compare(0, prefix.size(), prefix) != 0) continue;
+    // "<pid>-<counter>[.ext]": only digits up to the dash count as a process id.
+    size_t i = prefix.size();
+    long pid = 0;
+    while (i < name.size() && name[i] >= '0' && name[i] <= '9' && pid < (1L << 40)) pid = pid * 10 + (name[i++] - '0');
+    if (i == prefix.size() || i >= name.size() || name[i] != '-' || pid <= 0) continue;
+    if (pid == long(::getpid())) continue;
+    if (::kill(pid_t(pid), 0) == 0 || errno != ESRCH) continue;  // alive, or not ours to judge
+    std::error_code rm;
+    if (fs::remove(it->path(), rm)) ++removed;
+  }
+  return removed;
 }
 
 void write_png_preview(const std::string& path, const ImageF& image, float exposure_ev) {

@@ -24,6 +24,11 @@ struct ExrWriteOptions {
 void write_exr(const std::string& path, const ImageF& image, const std::vector<ImageAttribute>& metadata = {},
                const ExrWriteOptions& options = {});
 
+// Removes the temporary files that writers for `target` left behind when their process died before
+// renaming (killed mid-write): "<target>.tmp-<pid>-..." whose process no longer runs. Returns how
+// many it removed; files of running processes (a concurrent writer) are left alone.
+uint32_t remove_stale_temporaries(const std::string& target);
+
 // Tone-mapped preview for people: exposure 2^exposure_ev, then the sRGB transfer curve, 8 bit.
 // RGB from the first 3 channels (R,G,0 for 2 channels), grey for 1 channel; NaN shows as 0.
 void write_png_preview(const std::string& path, const ImageF& image, float exposure_ev = 0.0f);

@@ -7,11 +7,13 @@
 //      before tinygltf sees a byte;
 //   2. gives tinygltf file callbacks that open only regular files inside the asset's folder, under
 //      the size cap, and an image callback that decodes nothing (textures are not used);
-//   3. validates every buffer, bufferView, accessor, mesh, node, scene, material and camera index
-//      and range with checked 64-bit arithmetic (accessor min/max are never trusted);
+//   3. validates every buffer, bufferView, accessor, mesh, node, scene, material, camera and
+//      animation index and range with checked 64-bit arithmetic (accessor min/max are never trusted);
 //   4. walks the node hierarchy without recursion (depth cap, cycles, shared children) and adds up
 //      vertices and triangles against the caps before allocating anything;
-//   5. flattens every primitive instance into world space, checking each float it reads.
+//   5. flattens every primitive instance into world space, checking each float it reads;
+//   6. reads the camera's animation (the first animation that moves the camera node or one of its
+//      ancestors), checking its samplers' types, counts, times and values.
 // Errors are InputErrors "<file>: <object>: <what was wrong>, <what was expected>".
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -308,6 +310,7 @@ struct AccessorView {
 struct NodeInstance {
   int node = -1;
   glm::dmat4 world{1.0};
+  int parent = -1;  // the parent's index in the instances, -1 for a root: the camera's chain follows it
 };
 
 // One primitive of one node instance, validated and counted before anything is allocated.
@@ -334,6 +337,7 @@ class GltfLoader {
     validate_meshes();
     validate_nodes();
     validate_scenes();
+    validate_animations();
     std::vector<NodeInstance> instances = walk_hierarchy();
     std::vector<PrimitivePlan> plans = plan_primitives(instances);
 
@@ -341,7 +345,7 @@ class GltfLoader {
     scene.source = path_;
     convert_materials(scene);
     flatten(scene, instances, plans);
-    choose_camera(scene, instances);
+    if (const std::optional<size_t> camera = choose_camera(scene, instances)) animate_camera(scene, instances, *camera);
     finish(scene);
     for (const std::string& w : warnings_) log_warning(fmt::format("{}: {}", path_, w));
     return scene;
@@ -649,6 +653,30 @@ class GltfLoader {
                        count_of(model_.scenes.size(), "scene", "scenes")));
   }
 
+  std::string animation_label(size_t a) const { return label("animation", model_.animations[a].name, a); }
+
+  // Indices only: what a sampler's accessors hold is checked where the camera uses it (animate_camera).
+  void validate_animations() const {
+    for (size_t a = 0; a < model_.animations.size(); ++a) {
+      const tinygltf::Animation& animation = model_.animations[a];
+      const std::string where = animation_label(a);
+      for (size_t k = 0; k < animation.channels.size(); ++k) {
+        const tinygltf::AnimationChannel& channel = animation.channels[k];
+        const std::string what = fmt::format("{}: channel {}", where, k);
+        if (channel.sampler < 0 || size_t(channel.sampler) >= animation.samplers.size())
+          fail(fmt::format("{}: sampler {} is out of range (the animation has {})", what, channel.sampler,
+                           count_of(animation.samplers.size(), "sampler", "samplers")));
+        check_index(channel.target_node, model_.nodes, what, "target node", "node", "nodes", true);
+      }
+      for (size_t k = 0; k < animation.samplers.size(); ++k) {
+        const tinygltf::AnimationSampler& sampler = animation.samplers[k];
+        const std::string what = fmt::format("{}: sampler {}", where, k);
+        check_index(sampler.input, model_.accessors, what, "input accessor", "accessor", "accessors", false);
+        check_index(sampler.output, model_.accessors, what, "output accessor", "accessor", "accessors", false);
+      }
+    }
+  }
+
   // --- 3. the hierarchy ------------------------------------------------------------------------
 
   glm::dmat4 local_transform(const tinygltf::Node& node) const {
@@ -692,12 +720,13 @@ class GltfLoader {
       int node;
       glm::dmat4 world;
       size_t next_child;
+      int instance;
     };
     std::vector<Frame> path;
     std::vector<NodeInstance> instances;
     const auto parent_name = [&](int p) { return p == kRoot ? root_source : node_label(p); };
 
-    const auto enter = [&](int node, int from, const glm::dmat4& parent_world) {
+    const auto enter = [&](int node, int from, const glm::dmat4& parent_world, int parent_instance) {
       if (on_path[size_t(node)]) {
         std::string cycle;
         bool in_cycle = false;
@@ -717,20 +746,20 @@ class GltfLoader {
       if (!all_finite(world)) fail(fmt::format("{}: world transform is not finite (the hierarchy's transforms overflow)", node_label(node)));
       parent[size_t(node)] = from;
       on_path[size_t(node)] = 1;
-      instances.push_back({node, world});
-      path.push_back({node, world, 0});
+      instances.push_back({node, world, parent_instance});
+      path.push_back({node, world, 0, int(instances.size()) - 1});
     };
 
     for (int root : roots) {
-      enter(root, kRoot, glm::dmat4(1.0));
+      enter(root, kRoot, glm::dmat4(1.0), -1);
       while (!path.empty()) {
         Frame& top = path.back();
         const std::vector<int>& children = model_.nodes[size_t(top.node)].children;
         if (top.next_child < children.size()) {
           const int child = children[top.next_child++];
-          const int from = top.node;
+          const int from = top.node, from_instance = top.instance;
           const glm::dmat4 world = top.world;  // `top` dangles once enter() pushes
-          enter(child, from, world);
+          enter(child, from, world, from_instance);
         } else {
           on_path[size_t(top.node)] = 0;
           path.pop_back();
@@ -1073,8 +1102,10 @@ class GltfLoader {
                             unit_fallbacks));
   }
 
-  void choose_camera(Scene& scene, const std::vector<NodeInstance>& instances) {
-    for (const NodeInstance& instance : instances) {
+  // Returns the index of the camera's node instance (nothing when the scene has no perspective camera).
+  std::optional<size_t> choose_camera(Scene& scene, const std::vector<NodeInstance>& instances) {
+    for (size_t k = 0; k < instances.size(); ++k) {
+      const NodeInstance& instance = instances[k];
       const int index = model_.nodes[size_t(instance.node)].camera;
       if (index < 0) continue;
       const tinygltf::Camera& camera = model_.cameras[size_t(index)];
@@ -1098,8 +1129,201 @@ class GltfLoader {
       out.up = glm::vec3(up / up_len);
       out.yfov_deg = float(yfov * 180.0 / std::numbers::pi);
       scene.camera = out;
-      return;
+      return k;
     }
+    return std::nullopt;
+  }
+
+  // --- 6. the camera's animation ----------------------------------------------------------------
+
+  static bool moves_a_node(const tinygltf::AnimationChannel& channel) {
+    // "weights" animates morph targets, which never move the camera; other paths are extensions'.
+    return channel.target_path == "translation" || channel.target_path == "rotation" || channel.target_path == "scale";
+  }
+
+  // The first animation (file order) with a translation, rotation or scale channel on the camera's
+  // node or an ancestor becomes scene.camera_animation; channels of other nodes are ignored. Only
+  // the samplers it uses are read and checked: other animations do not reach the renderer.
+  void animate_camera(Scene& scene, const std::vector<NodeInstance>& instances, size_t camera_instance) {
+    if (model_.animations.empty()) return;
+    std::vector<int> chain;  // node indices, root first
+    for (int k = int(camera_instance); k >= 0; k = instances[size_t(k)].parent)
+      chain.push_back(instances[size_t(k)].node);
+    std::reverse(chain.begin(), chain.end());
+    const auto chain_position = [&](int node) {
+      return size_t(std::find(chain.begin(), chain.end(), node) - chain.begin());
+    };
+    const auto moves_camera = [&](const tinygltf::AnimationChannel& c) {
+      return moves_a_node(c) && chain_position(c.target_node) < chain.size();
+    };
+
+    std::optional<size_t> used;
+    std::vector<std::string> ignored;
+    for (size_t a = 0; a < model_.animations.size(); ++a) {
+      const std::vector<tinygltf::AnimationChannel>& channels = model_.animations[a].channels;
+      if (!std::any_of(channels.begin(), channels.end(), moves_camera)) continue;
+      if (used) ignored.push_back(animation_label(a));
+      else used = a;
+    }
+    if (!used) return;
+    const std::string camera_node = node_label(chain.back());
+    if (!ignored.empty()) {
+      const std::string verb = ignored.size() > 1 ? fmt::format("(and {} more) move", ignored.size() - 1) : "moves";
+      warn_once(fmt::format("{} also {} {} or an ancestor; only the first, {}, is used", ignored.front(), verb,
+                            camera_node, animation_label(*used)));
+    }
+
+    const tinygltf::Animation& animation = model_.animations[*used];
+    const std::string where = animation_label(*used);
+    CameraAnimation out;
+    out.name = animation.name.empty() ? fmt::format("animation {}", *used) : animation.name;
+    out.source = path_;
+    out.camera_node = camera_node;
+    out.yfov_deg = scene.camera->yfov_deg;
+    for (int index : chain) {
+      const tinygltf::Node& node = model_.nodes[size_t(index)];
+      CameraAnimation::Node n;
+      // validate_nodes() checked the sizes and that every number is finite.
+      if (node.matrix.size() == 16) n.matrix = glm::dmat4(glm::make_mat4(node.matrix.data()));
+      const auto& t = node.translation;
+      const auto& r = node.rotation;
+      const auto& sc = node.scale;
+      if (t.size() == 3) n.translation = glm::vec3(float(t[0]), float(t[1]), float(t[2]));
+      if (r.size() == 4) n.rotation = glm::vec4(float(r[0]), float(r[1]), float(r[2]), float(r[3]));
+      if (sc.size() == 3) n.scale = glm::vec3(float(sc[0]), float(sc[1]), float(sc[2]));
+      out.chain.push_back(n);
+    }
+
+    std::set<std::pair<int, std::string>> targets;
+    bool first = true;
+    for (size_t k = 0; k < animation.channels.size(); ++k) {
+      const tinygltf::AnimationChannel& channel = animation.channels[k];
+      if (!moves_camera(channel)) continue;
+      const std::string what = fmt::format("{}: channel {}", where, k);
+      const std::string target = node_label(channel.target_node);
+      if (!targets.insert({channel.target_node, channel.target_path}).second)
+        fail(fmt::format("{} animates the {} of {} again (glTF allows one channel per node and path in an animation)",
+                         what, channel.target_path, target));
+      if (model_.nodes[size_t(channel.target_node)].matrix.size() == 16)
+        fail(fmt::format("{} animates the {} of {}, which is given by a matrix; glTF allows animating only nodes "
+                         "given by translation, rotation and scale",
+                         what, channel.target_path, target));
+      CameraAnimation::Channel c = read_channel(animation, channel, what);
+      out.start_s = first ? c.times.front() : std::min(out.start_s, double(c.times.front()));
+      out.end_s = first ? c.times.back() : std::max(out.end_s, double(c.times.back()));
+      first = false;
+      out.chain[chain_position(channel.target_node)].channels.push_back(std::move(c));
+    }
+    scene.camera_animation = std::move(out);
+  }
+
+  // One channel's sampler, read and checked against glTF 2.0, 3.11: input FLOAT SCALAR times, finite
+  // and strictly increasing; output VEC3 FLOAT (translation, scale) or VEC4 FLOAT or normalized
+  // integers (rotation), one element per time (three for CUBICSPLINE).
+  CameraAnimation::Channel read_channel(const tinygltf::Animation& animation, const tinygltf::AnimationChannel& channel,
+                                        const std::string& channel_where) const {
+    using Channel = CameraAnimation::Channel;
+    const tinygltf::AnimationSampler& sampler = animation.samplers[size_t(channel.sampler)];
+    const std::string where = fmt::format("{} sampler {}", channel_where, channel.sampler);
+    Channel out;
+    out.path = channel.target_path == "translation" ? Channel::Path::Translation
+               : channel.target_path == "rotation"  ? Channel::Path::Rotation
+                                                    : Channel::Path::Scale;
+    const bool rotation = out.path == Channel::Path::Rotation;
+    const std::string& interpolation = sampler.interpolation;
+    if (interpolation == "LINEAR" || interpolation.empty()) out.interpolation = Channel::Interpolation::Linear;
+    else if (interpolation == "STEP") out.interpolation = Channel::Interpolation::Step;
+    else if (interpolation == "CUBICSPLINE") out.interpolation = Channel::Interpolation::CubicSpline;
+    else fail(fmt::format("{}: interpolation '{}', expected LINEAR, STEP or CUBICSPLINE", where,
+                          printable(interpolation)));
+    const bool cubic = out.interpolation == Channel::Interpolation::CubicSpline;
+
+    const tinygltf::Accessor& input = model_.accessors[size_t(sampler.input)];
+    const std::string input_what = fmt::format("{}: input accessor {}", where, sampler.input);
+    if (input.componentType != TINYGLTF_COMPONENT_TYPE_FLOAT || input.normalized)
+      fail(fmt::format("{} has componentType {} ({}){}, expected 5126 (FLOAT): key times in seconds", input_what,
+                       input.componentType, component_type_name(input.componentType),
+                       input.normalized ? ", normalized" : ""));
+    if (input.type != TINYGLTF_TYPE_SCALAR)
+      fail(fmt::format("{} has type {}, expected SCALAR (key times in seconds)", input_what, type_name(input.type)));
+    const AccessorView times = view_for_use(sampler.input, where, "input");
+    out.times.resize(times.count);
+    for (uint64_t i = 0; i < times.count; ++i) {
+      std::memcpy(&out.times[i], times.first + i * times.stride, sizeof(float));
+      if (!std::isfinite(out.times[i]))
+        fail(fmt::format("{} element {} is {}, expected a finite time in seconds", input_what, i, out.times[i]));
+      if (i > 0 && !(out.times[i] > out.times[i - 1]))
+        fail(fmt::format("{} element {} is {} s, not after element {} ({} s): key times must be strictly increasing",
+                         input_what, i, out.times[i], i - 1, out.times[i - 1]));
+    }
+
+    const tinygltf::Accessor& output = model_.accessors[size_t(sampler.output)];
+    const std::string role = fmt::format("{} output", channel.target_path);
+    const std::string output_what = fmt::format("{}: {} accessor {}", where, role, sampler.output);
+    const int component = output.componentType;
+    AccessorView values;
+    if (rotation) {
+      const bool integer = component == TINYGLTF_COMPONENT_TYPE_BYTE || component == TINYGLTF_COMPONENT_TYPE_SHORT ||
+                           component == TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE ||
+                           component == TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT;
+      if (!(component == TINYGLTF_COMPONENT_TYPE_FLOAT && !output.normalized) && !(integer && output.normalized))
+        fail(fmt::format("{} has componentType {} ({}){}, expected FLOAT, or normalized BYTE, UNSIGNED_BYTE, SHORT or "
+                         "UNSIGNED_SHORT (a rotation)",
+                         output_what, component, component_type_name(component),
+                         output.normalized ? ", normalized" : ""));
+      if (output.type != TINYGLTF_TYPE_VEC4)
+        fail(fmt::format("{} has type {}, expected VEC4 (a rotation quaternion x, y, z, w)", output_what,
+                         type_name(output.type)));
+      values = view_for_use(sampler.output, where, role);
+    } else {
+      values = float3_view(sampler.output, where, role);
+    }
+    uint64_t expected = 0;
+    if (!checked_mul(times.count, cubic ? 3 : 1, expected) || values.count != expected)
+      fail(fmt::format("{} has {} elements, expected {} ({} per key time of input accessor {}, which has {})",
+                       output_what, values.count, expected, cubic ? "in-tangent, value and out-tangent" : "one",
+                       sampler.input, times.count));
+
+    // Normalized integers decode as glTF 2.0, 3.11 says: signed ones as max(c / max, -1).
+    const auto component_at = [&](const unsigned char* p, int i) -> float {
+      switch (component) {
+        case TINYGLTF_COMPONENT_TYPE_BYTE: {
+          int8_t c;
+          std::memcpy(&c, p + i, 1);
+          return std::max(float(c) / 127.0f, -1.0f);
+        }
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: return float(p[i]) / 255.0f;
+        case TINYGLTF_COMPONENT_TYPE_SHORT: {
+          int16_t c;
+          std::memcpy(&c, p + 2 * i, 2);
+          return std::max(float(c) / 32767.0f, -1.0f);
+        }
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
+          uint16_t c;
+          std::memcpy(&c, p + 2 * i, 2);
+          return float(c) / 65535.0f;
+        }
+        default: {
+          float c;
+          std::memcpy(&c, p + 4 * i, 4);
+          return c;
+        }
+      }
+    };
+    const int width = rotation ? 4 : 3;
+    out.values.resize(values.count, glm::vec4(0.0f));
+    for (uint64_t i = 0; i < values.count; ++i) {
+      glm::vec4& v = out.values[i];
+      for (int c = 0; c < width; ++c) v[c] = component_at(values.first + i * values.stride, c);
+      if (!std::isfinite(v.x) || !std::isfinite(v.y) || !std::isfinite(v.z) || !std::isfinite(v.w))
+        fail(fmt::format("{} element {} is ({}, {}, {}{}), expected finite numbers", output_what, i, v.x, v.y, v.z,
+                         rotation ? fmt::format(", {}", v.w) : std::string()));
+      // Tangents may be zero; a key's rotation must be a usable quaternion.
+      if (rotation && (!cubic || i % 3 == 1) && glm::length(glm::dvec4(v)) < 1e-12)
+        fail(fmt::format("{} element {} is the quaternion ({}, {}, {}, {}), expected a unit quaternion (x, y, z, w)",
+                         output_what, i, v.x, v.y, v.z, v.w));
+    }
+    return out;
   }
 
   void finish(Scene& scene) const {

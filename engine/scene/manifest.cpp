@@ -96,7 +96,7 @@ SceneManifest load_scene(const std::string& path) {
     throw InputError(fmt::format("{}: not valid JSON: {}", path, e.what()));
   }
   Reader r{path};
-  r.only_keys(doc, "", {"name", "gltf", "environment", "camera", "render"});
+  r.only_keys(doc, "", {"name", "gltf", "environment", "camera", "render", "animation"});
   m.name = doc.contains("name") ? r.string(doc["name"], "name") : fs::path(path).stem().string();
 
   if (doc.contains("gltf")) {
@@ -139,6 +139,39 @@ SceneManifest load_scene(const std::string& path) {
     if (ren.contains("width")) m.width = r.integer(ren["width"], "render.width", 1, kMaxImageSide);
     if (ren.contains("height")) m.height = r.integer(ren["height"], "render.height", 1, kMaxImageSide);
     if (ren.contains("exposure_ev")) m.exposure_ev = float(r.number(ren["exposure_ev"], "render.exposure_ev", -64, 64));
+  }
+  if (doc.contains("animation")) {
+    const json& an = doc["animation"];
+    r.only_keys(an, "animation", {"fps", "camera", "environment_deg_per_s", "orbit"});
+    SceneManifest::Animation& a = m.animation;
+    if (an.contains("fps")) a.fps = r.number(an["fps"], "animation.fps", 1e-3, 1e4);
+    if (an.contains("environment_deg_per_s"))
+      a.environment_deg_per_s = r.number(an["environment_deg_per_s"], "animation.environment_deg_per_s", -1e5, 1e5);
+    if (an.contains("camera")) {
+      const std::string c = r.string(an["camera"], "animation.camera");
+      using C = SceneManifest::Animation::Camera;
+      if (c == "auto") a.camera = C::Auto;
+      else if (c == "gltf") a.camera = C::Gltf;
+      else if (c == "orbit") a.camera = C::Orbit;
+      else if (c == "static") a.camera = C::Static;
+      else r.fail("animation.camera", fmt::format("expected \"auto\", \"gltf\", \"orbit\" or \"static\", found \"{}\"", c));
+    }
+    if (an.contains("orbit")) {
+      const json& o = an["orbit"];
+      r.only_keys(o, "animation.orbit", {"deg_per_s", "center", "axis"});
+      SceneManifest::Animation::Orbit orbit;
+      if (!o.contains("deg_per_s")) r.fail("animation.orbit.deg_per_s", "missing: the orbit's speed in degrees per second");
+      orbit.deg_per_s = r.number(o["deg_per_s"], "animation.orbit.deg_per_s", -1e5, 1e5);
+      if (o.contains("center")) orbit.center = r.vec3(o["center"], "animation.orbit.center");
+      if (o.contains("axis")) {
+        const glm::vec3 axis = r.vec3(o["axis"], "animation.orbit.axis");
+        if (!(glm::length(axis) > 1e-6f)) r.fail("animation.orbit.axis", fmt::format("expected a nonzero vector, found {}", o["axis"].dump()));
+        orbit.axis = glm::normalize(axis);
+      }
+      a.orbit = orbit;
+    }
+    if (a.camera == SceneManifest::Animation::Camera::Orbit && !a.orbit)
+      r.fail("animation.camera", "\"orbit\" needs an \"animation.orbit\" object with \"deg_per_s\"");
   }
   return m;
 }

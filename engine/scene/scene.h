@@ -10,6 +10,7 @@
 #include <glm/glm.hpp>
 
 #include "scene/camera.h"
+#include "scene/camera_animation.h"
 
 namespace sgb {
 
@@ -44,6 +45,7 @@ struct Scene {
   std::vector<Material> materials;     // never empty: a default material is added when needed
   std::vector<MeshRange> meshes;
   std::optional<Camera> camera;        // the first perspective camera node in the scene, if any
+  std::optional<CameraAnimation> camera_animation;  // that node's animation, when the file has one
   uint32_t dropped_degenerate_triangles = 0;  // zero-area triangles removed (a warning says so)
 
   glm::vec3 bounds_min{0.0f}, bounds_max{0.0f};  // of positions

@@ -1,6 +1,7 @@
 // The command-line tools as people and scripts use them: exit codes, usage on bad flags, the
 // EXR that render writes (with its metadata), the table and JSON of time, and compare's numbers,
 // error image and exit codes, and the reference path tracer's EXR, determinism, cache and flags.
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
@@ -916,6 +917,182 @@ TEST(RenderTool, EnvironmentFlagReplacesTheManifestsMap) {
   EXPECT_EQ(bad.exit_code, 2) << bad.output;
   EXPECT_TRUE(contains(bad.output, "/no/such/map.hdr")) << bad.output;
   EXPECT_FALSE(fs::exists(never));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Sequences (issue 8): render --frames.
+
+std::map<std::string, std::string> metadata_of(const ExrContents& exr) {
+  std::map<std::string, std::string> meta;
+  for (const ImageAttribute& a : exr.metadata)
+    meta[a.name] = a.type == ImageAttribute::Type::String ? a.s
+                   : a.type == ImageAttribute::Type::Int  ? std::to_string(a.i)
+                                                          : fmt::format("{:.6g}", a.f);
+  return meta;
+}
+
+std::vector<std::string> temporaries_in(const std::string& dir) {
+  std::vector<std::string> found;
+  for (const auto& e : fs::directory_iterator(dir))
+    if (contains(e.path().filename().string(), ".tmp-")) found.push_back(e.path().string());
+  return found;
+}
+
+// The bunny with a tiny bake, so that a sequence takes seconds; the environment turns at 90 deg/s.
+std::string sequence_command(const std::string& dir, const std::string& size) {
+  return kRender + " --scene " + std::string(SGB_SCENES_DIR) + "/bunny.json --width " + size + " --height " + size +
+         " --bake-resolution 8 --bake-terms 4 --lobes 8 --env-cache " + dir + "/env --bake-cache " + dir +
+         "/cache --env-spin 90";
+}
+
+// Each frame: its own EXR under the '#' pattern, with every layer, its frame number, time and
+// environment rotation in the header, one bake for all; the frames differ as the light turns.
+TEST(RenderTool, SequenceWritesEachFrameWithItsLayersAndMetadata) {
+  const std::string dir = bake_dir("sequence");
+  ToolRun r = run(sequence_command(dir, "16") + " --samples 4 --frames 3-6 --preview png --out " + dir + "/seq_###.exr");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(contains(r.output, "4 frame(s) written, 0 skipped")) << r.output;
+  EXPECT_TRUE(contains(r.output, "environment turning at 90 deg/s")) << r.output;
+  ASSERT_EQ(std::distance(fs::directory_iterator(dir + "/cache"), fs::directory_iterator()), 1) << "one bake";
+  std::vector<ImageF> images;
+  for (int f = 3; f <= 6; ++f) {
+    SCOPED_TRACE(f);
+    const std::string path = fmt::format("{}/seq_{:03d}.exr", dir, f);
+    ExrContents exr = read_exr(path);
+    for (const char* layer : {"R", "direct.R", "indirect.R", "fallback", "P.X", "N.X", "albedo.R", "diffuse.R"})
+      EXPECT_NE(std::find(exr.channel_names.begin(), exr.channel_names.end(), layer), exr.channel_names.end()) << layer;
+    std::map<std::string, std::string> meta = metadata_of(exr);
+    EXPECT_EQ(meta["sgbounce:frame"], std::to_string(f));
+    EXPECT_NEAR(std::stod(meta["sgbounce:time"]), (f - 1) / 24.0, 1e-6);
+    EXPECT_EQ(meta["sgbounce:frameRange"], "3-6");
+    EXPECT_FALSE(meta["sgbounce:bakeId"].empty());
+    EXPECT_FALSE(meta["sgbounce:version"].empty());
+    EXPECT_TRUE(meta.count("render:passMs:indirect-gather")) << "per-pass times";
+    const nlohmann::json settings = nlohmann::json::parse(meta["sgbounce:settings"]);
+    EXPECT_NEAR(settings["env_rotation_deg"].get<double>(), 90.0 * (f - 1) / 24.0, 1e-4);
+    EXPECT_EQ(settings["samples"], 4);
+    EXPECT_EQ(png_size(fmt::format("{}/seq_{:03d}.png", dir, f)), (std::pair<uint32_t, uint32_t>(16, 16)));
+    images.push_back(std::move(exr.image));
+  }
+  double change = 0.0;
+  for (size_t i = 0; i < images[0].texels.size(); ++i) change += std::abs(images[3].texels[i] - images[0].texels[i]);
+  EXPECT_GT(change, 0.0) << "the environment turned between frames 3 and 6";
+  EXPECT_TRUE(temporaries_in(dir).empty());
+}
+
+// Killed midway (SIGKILL: no chance to clean up) and rerun with --skip-existing, the sequence
+// finishes: the frames already written are kept as they are, a damaged file and a dead
+// process's temporary file are replaced, and every frame loads.
+TEST(RenderTool, KilledSequenceResumesWithSkipExisting) {
+  const std::string dir = bake_dir("resume");
+  const std::string pattern = dir + "/f_####.exr";
+  const std::string command = sequence_command(dir, "96") + " --samples 64 --frames 1-24 --out " + pattern;
+  // Waits (at most 120 s) for frame 3's file, then kills the render.
+  const std::string killer = "sh -c '" + command + " > " + dir + "/first.log 2>&1 & pid=$!; i=0; while [ ! -e " + dir +
+                             "/f_0003.exr ] && [ $i -lt 6000 ]; do sleep 0.02; i=$((i+1)); done; kill -9 $pid; wait $pid'";
+  run(killer);
+  std::vector<int> kept;
+  std::map<int, fs::file_time_type> times;
+  for (int f = 1; f <= 24; ++f)
+    if (fs::exists(fmt::format("{}/f_{:04d}.exr", dir, f))) {
+      kept.push_back(f);
+      times[f] = fs::last_write_time(fmt::format("{}/f_{:04d}.exr", dir, f));
+    }
+  ASSERT_GE(kept.size(), 3u) << "frames 1-3 were written before the kill";
+  ASSERT_LT(kept.size(), 23u) << "the kill came too late to test resuming; the frames are too fast";
+  // What a crash can leave: a damaged frame file and a temporary file of a process that is gone.
+  std::ofstream(dir + "/f_0024.exr") << "not an EXR";
+  std::ofstream(dir + "/f_0023.exr.tmp-999999999-0") << "half a frame";
+
+  ToolRun r = run(command + " --skip-existing");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(contains(r.output, fmt::format("skipping {} frame(s) already written", kept.size()))) << r.output;
+  EXPECT_TRUE(contains(r.output, "f_0024.exr exists but it does not read back")) << r.output;
+  EXPECT_TRUE(contains(r.output, "removed 1 temporary file(s)")) << r.output;
+  for (int f = 1; f <= 24; ++f) {
+    SCOPED_TRACE(f);
+    const std::string path = fmt::format("{}/f_{:04d}.exr", dir, f);
+    ExrContents exr = read_exr(path);
+    EXPECT_EQ(metadata_of(exr)["sgbounce:frame"], std::to_string(f));
+    EXPECT_EQ(exr.image.width, 96u);
+    if (times.count(f)) EXPECT_EQ(fs::last_write_time(path), times[f]) << "a frame written whole was rendered again";
+  }
+  EXPECT_TRUE(temporaries_in(dir).empty());
+  ToolRun again = run(command + " --skip-existing");
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_TRUE(contains(again.output, "all 24 frames of 1-24 are already written")) << again.output;
+}
+
+// The camera follows the glTF file's animation of its camera node (scenes/paper_dolly.glb: 2 s);
+// the G-buffer alone, so that no bake is needed.
+TEST(RenderTool, SequenceCameraFollowsTheGltfAnimation) {
+  const std::string dir = bake_dir("dolly");
+  ToolRun r = run(kRender + " --scene " + std::string(SGB_SCENES_DIR) + "/paper_dolly.json --mode gbuffer --width 16 "
+                  "--height 12 --frames 1-49 --out " + dir + "/d_##.exr");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(contains(r.output, "camera from the glTF animation 'dolly' (0-2 s)")) << r.output;
+  const auto eye = [&](int f) {
+    const ExrContents exr = read_exr(fmt::format("{}/d_{:02d}.exr", dir, f));
+    const nlohmann::json s = nlohmann::json::parse(metadata_of(exr)["sgbounce:settings"]);
+    return std::array<double, 3>{s["eye"][0].get<double>(), s["eye"][1].get<double>(), s["eye"][2].get<double>()};
+  };
+  const std::array<double, 3> first = eye(1), middle = eye(25), last = eye(49);
+  // Frame 1 is the still camera of paper_scene.glb; the dolly turns it about a vertical axis, so the
+  // height stays and the camera moves.
+  EXPECT_NEAR(first[0], 1.6, 1e-3);
+  EXPECT_NEAR(first[1], 1.1, 1e-3);
+  EXPECT_NEAR(first[2], 2.2, 1e-3);
+  EXPECT_NEAR(last[1], 1.1, 1e-3);
+  EXPECT_GT(std::hypot(last[0] - first[0], last[2] - first[2]), 0.1);
+  EXPECT_GT(std::hypot(middle[0] - first[0], middle[2] - first[2]), 0.01);
+  EXPECT_LT(std::hypot(middle[0] - first[0], middle[2] - first[2]), std::hypot(last[0] - first[0], last[2] - first[2]));
+}
+
+TEST(RenderTool, BadSequenceFlagsExitWith2AndWriteNothing) {
+  const std::string dir = bake_dir("bad_sequence");
+  const std::string base = sequence_command(dir, "8") + " --out " + dir + "/b_##.exr";
+  for (const char* bad : {" --frames 5-2", " --frames x", " --frames -3", " --skip-existing",
+                          " --frames 1-2 --camera-motion gltf", " --frames 1-2 --preview gif", " --frames 1-2 --fps 0"}) {
+    SCOPED_TRACE(bad);
+    ToolRun r = run(base + bad);
+    EXPECT_EQ(r.exit_code, 2) << r.output;
+  }
+  EXPECT_TRUE(fs::is_empty(dir)) << "nothing written, not even a cache";
+}
+
+// time --json then --compare: per-pass ratios of two runs, and clear errors for files that are not
+// timing files.
+TEST(TimeTool, CompareReadsTwoRunsAndPrintsRatios) {
+  const std::string a = out_dir() + "/time_a.json", b = out_dir() + "/time_b.json";
+  const std::string base = kTime + " --scene " + std::string(SGB_SCENES_DIR) + "/paper.json --mode gbuffer --frames 4 --warmup 1";
+  ToolRun ra = run(base + " --width 32 --height 24 --json " + a);
+  ToolRun rb = run(base + " --width 64 --height 48 --json " + b);
+  ASSERT_EQ(ra.exit_code, 0) << ra.output;
+  ASSERT_EQ(rb.exit_code, 0) << rb.output;
+  EXPECT_TRUE(contains(ra.output, "gpu p95")) << ra.output;
+  std::ifstream fa(a);
+  const nlohmann::json ja = nlohmann::json::parse(fa);
+  for (const auto& p : ja["passes"]) {
+    EXPECT_LE(p["gpu_ms"]["median"].get<double>(), p["gpu_ms"]["p95"].get<double>()) << p.dump();
+    EXPECT_LE(p["gpu_ms"]["p95"].get<double>(), p["gpu_ms"]["max"].get<double>()) << p.dump();
+  }
+  EXPECT_GT(ja["peak_host_resident_bytes"].get<double>(), 0.0);
+  ToolRun c = run(kTime + " --compare " + a + " " + b);
+  ASSERT_EQ(c.exit_code, 0) << c.output;
+  EXPECT_TRUE(contains(c.output, "B/A")) << c.output;
+  EXPECT_TRUE(contains(c.output, "gbuffer")) << c.output;
+  EXPECT_TRUE(contains(c.output, "note: width differs")) << c.output;
+  // The frame line's ratio is B's median over A's, as printed in the table.
+  const nlohmann::json jb = nlohmann::json::parse(std::ifstream(b));
+  const double ratio = jb["frame_gpu_ms"]["median"].get<double>() / ja["frame_gpu_ms"]["median"].get<double>();
+  EXPECT_TRUE(contains(c.output, fmt::format("B takes {:.3f}x", ratio))) << c.output;
+  const std::string not_timing = out_dir() + "/not_timing.json";
+  std::ofstream(not_timing) << R"({"passes": []})";
+  for (const std::string& args : {" --compare " + a + " /no/such.json", " --compare " + a + " " + not_timing, " --compare " + a}) {
+    SCOPED_TRACE(args);
+    ToolRun bad = run(kTime + args);
+    EXPECT_EQ(bad.exit_code, 2) << bad.output;
+  }
 }
 
 }  // namespace

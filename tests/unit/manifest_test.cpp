@@ -8,6 +8,7 @@
 #include "core/error.h"
 #include "scene/manifest.h"
 #include "scene/scene.h"
+#include "scene/sequence.h"
 
 namespace sgb {
 namespace {
@@ -27,7 +28,7 @@ std::string write_manifest(const std::string& name, const std::string& text) {
 std::string env_json() { return "\"environment\": { \"file\": \"" + scene_file("kloofendal_overcast_1k.hdr") + "\" }"; }
 
 TEST(Manifest, EveryShippedManifestLoadsWithItsGltfAndCamera) {
-  for (const char* name : {"paper.json", "cornell.json", "bunny.json", "dragon.json"}) {
+  for (const char* name : {"paper.json", "paper_orbit.json", "paper_dolly.json", "cornell.json", "bunny.json", "dragon.json", "bunny_floor.json"}) {
     SCOPED_TRACE(name);
     const SceneManifest m = load_scene(scene_file(name));
     ASSERT_FALSE(m.gltf_path.empty());
@@ -123,6 +124,91 @@ TEST(Manifest, EnvironmentMapAloneHasNoGeometry) {
   EXPECT_TRUE(m.gltf_path.empty());
   const Camera c = resolve_camera(m, nullptr);
   EXPECT_FLOAT_EQ(c.eye.x, 1.6f);  // the paper scene's camera
+}
+
+// ---------------------------------------------------------------------------------------------
+// Sequences (scene/sequence.h): frame ranges, '#' paths, the manifest's animation block.
+
+TEST(Sequence, FrameRangesParseAndBadOnesNameTheOption) {
+  FrameRange r = parse_frame_range("3-27");
+  EXPECT_EQ(r.first, 3);
+  EXPECT_EQ(r.last, 27);
+  EXPECT_EQ(r.count(), 25);
+  r = parse_frame_range("7");
+  EXPECT_EQ(r.first, 7);
+  EXPECT_EQ(r.count(), 1);
+  EXPECT_EQ(parse_frame_range("0-0").count(), 1);
+  for (const char* bad : {"", "-3", "5-2", "a-b", "1-", "-", "1-2-3", "1.5", " 1-2", "1-99999999999", "0-1000000"}) {
+    SCOPED_TRACE(bad);
+    try {
+      parse_frame_range(bad);
+      ADD_FAILURE() << "accepted";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("--frames"), std::string::npos) << e.what();
+    }
+  }
+}
+
+TEST(Sequence, HashesBecomeTheZeroPaddedFrameNumber) {
+  EXPECT_EQ(frame_path("out/frame_####.exr", 7), "out/frame_0007.exr");
+  EXPECT_EQ(frame_path("out/f#.exr", 12), "out/f12.exr") << "a short run does not cut the number";
+  EXPECT_EQ(frame_path("a##/b_###.exr", 3), "a##/b_003.exr") << "the last run is the frame number";
+  EXPECT_EQ(frame_path("out/shot.exr", 5), "out/shot0005.exr") << "no '#': four digits before the extension";
+  EXPECT_TRUE(has_frame_placeholder("x_#.exr"));
+  EXPECT_FALSE(has_frame_placeholder("x.exr"));
+}
+
+TEST(Sequence, OrbitAndEnvironmentFollowTheManifest) {
+  const std::string path = write_manifest("orbit.json", R"({ "environment": { "file": ")" +
+                                                            scene_file("kloofendal_overcast_1k.hdr") +
+                                                            R"(", "rotation_deg": 10 },
+      "camera": { "eye": [0, 0, 2], "target": [0, 0, 0] },
+      "animation": { "fps": 10, "environment_deg_per_s": 30, "orbit": { "deg_per_s": 90 } } })");
+  const SceneManifest m = load_scene(path);
+  EXPECT_DOUBLE_EQ(m.animation.fps, 10.0);
+  const Sequence seq(m, nullptr);
+  EXPECT_EQ(seq.motion(), Sequence::Motion::Orbit) << "auto picks the orbit when there is no glTF animation";
+  const SequenceFrame f1 = seq.at(1), f11 = seq.at(11);
+  EXPECT_DOUBLE_EQ(f1.time_s, 0.0);
+  EXPECT_DOUBLE_EQ(f11.time_s, 1.0);
+  EXPECT_NEAR(f1.camera.eye.z, 2.0f, 1e-6f);
+  // One second at 90 deg/s about +Y through the target: +Z turns to +X.
+  EXPECT_NEAR(f11.camera.eye.x, 2.0f, 1e-5f);
+  EXPECT_NEAR(f11.camera.eye.z, 0.0f, 1e-5f);
+  EXPECT_NEAR(f11.camera.target.x, 0.0f, 1e-6f);
+  EXPECT_NEAR(f11.camera.up.y, 1.0f, 1e-6f);
+  EXPECT_FLOAT_EQ(f1.env_rotation_deg, 10.0f);
+  EXPECT_FLOAT_EQ(f11.env_rotation_deg, 40.0f);
+  // The command line overrides: a static camera, another speed.
+  SequenceOverrides o;
+  o.camera = SceneManifest::Animation::Camera::Static;
+  o.environment_deg_per_s = -20.0;
+  const Sequence still(m, nullptr, o);
+  EXPECT_EQ(still.motion(), Sequence::Motion::Static);
+  EXPECT_NEAR(still.at(11).camera.eye.z, 2.0f, 1e-6f);
+  EXPECT_FLOAT_EQ(still.at(11).env_rotation_deg, -10.0f);
+}
+
+TEST(Sequence, AnimationAsksThatCannotBeMetAreErrors) {
+  const auto fails = [](const std::string& name, const std::string& animation, const std::string& key) {
+    SCOPED_TRACE(name);
+    const std::string path = write_manifest(name, "{ " + env_json() + ", \"animation\": " + animation + " }");
+    try {
+      const SceneManifest m = load_scene(path);
+      const Sequence seq(m, nullptr);
+      ADD_FAILURE() << "accepted";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(key), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+    }
+  };
+  fails("anim_bad_key.json", R"({ "speed": 3 })", "animation.speed");
+  fails("anim_bad_camera.json", R"({ "camera": "dolly" })", "animation.camera");
+  fails("anim_orbit_without_speed.json", R"({ "camera": "orbit" })", "animation.camera");
+  fails("anim_orbit_no_deg.json", R"({ "orbit": { "axis": [0, 1, 0] } })", "animation.orbit.deg_per_s");
+  fails("anim_zero_axis.json", R"({ "orbit": { "deg_per_s": 5, "axis": [0, 0, 0] } })", "animation.orbit.axis");
+  fails("anim_fps.json", R"({ "fps": 0 })", "animation.fps");
+  fails("anim_gltf.json", R"({ "camera": "gltf" })", "no animation of its camera node");
 }
 
 }  // namespace
