@@ -1023,6 +1023,31 @@ TEST(RenderTool, KilledSequenceResumesWithSkipExisting) {
   EXPECT_TRUE(contains(again.output, "all 24 frames of 1-24 are already written")) << again.output;
 }
 
+// SIGTERM (or Ctrl-C) stops the sequence after the frame being rendered: exit 130, a message
+// saying how to resume, and every file on disk whole.
+TEST(RenderTool, TerminatedSequenceStopsAfterTheFrameAndSaysHowToResume) {
+  const std::string dir = bake_dir("terminate");
+  const std::string command = sequence_command(dir, "96") + " --samples 64 --frames 1-24 --out " + dir + "/t_##.exr";
+  const std::string stopper = "sh -c '" + command + " > " + dir + "/log 2>&1 & pid=$!; i=0; while [ ! -e " + dir +
+                              "/t_02.exr ] && [ $i -lt 6000 ]; do sleep 0.02; i=$((i+1)); done; kill -TERM $pid; wait $pid; "
+                              "echo exit=$?'";
+  ToolRun r = run(stopper);
+  std::ifstream log_file(dir + "/log");
+  const std::string log((std::istreambuf_iterator<char>(log_file)), std::istreambuf_iterator<char>());
+  EXPECT_TRUE(contains(r.output, "exit=130")) << r.output << log;
+  EXPECT_TRUE(contains(log, "rerun with --skip-existing to finish them")) << log;
+  uint32_t present = 0;
+  for (int f = 1; f <= 24; ++f) {
+    const std::string path = fmt::format("{}/t_{:02d}.exr", dir, f);
+    if (!fs::exists(path)) continue;
+    ++present;
+    EXPECT_EQ(metadata_of(read_exr(path))["sgbounce:frame"], std::to_string(f));
+  }
+  EXPECT_GE(present, 2u);
+  EXPECT_LT(present, 24u) << "stopped before the end";
+  EXPECT_TRUE(temporaries_in(dir).empty());
+}
+
 // The camera follows the glTF file's animation of its camera node (scenes/paper_dolly.glb: 2 s);
 // the G-buffer alone, so that no bake is needed.
 TEST(RenderTool, SequenceCameraFollowsTheGltfAnimation) {
