@@ -61,3 +61,8 @@ add_executable(sgb_bench_envfit bench_envfit.cpp)
 target_link_libraries(sgb_bench_envfit PRIVATE sgb_tool_common sgb_lighting)
 target_compile_definitions(sgb_bench_envfit PRIVATE SGB_SCENES_DIR="${PROJECT_SOURCE_DIR}/scenes")
 set_target_properties(sgb_bench_envfit PROPERTIES OUTPUT_NAME bench_envfit)
+
+# The time-vs-error benchmark (issue 8): the renderer's settings swept against the reference's curve.
+add_executable(sgb_bench bench.cpp)
+target_link_libraries(sgb_bench PRIVATE sgb_tool_common sgb_bake sgb_reference sgb_lighting)
+set_target_properties(sgb_bench PROPERTIES OUTPUT_NAME bench)
