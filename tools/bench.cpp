@@ -42,18 +42,6 @@ struct CurvePoint {
   double rel_mse_all = 0.0, mean_rel = 0.0, mean_rel_all = 0.0;
 };
 
-// The time at which the curve first reaches relMSE e (log-log interpolation); < 0 if never
-// (as bench_direct's).
-double time_for_error(const std::vector<CurvePoint>& c, double e) {
-  if (c.front().rel_mse <= e) return c.front().time_ms;
-  for (size_t i = 1; i < c.size(); ++i)
-    if (c[i].rel_mse <= e) {
-      const double a = std::log(c[i - 1].rel_mse), b = std::log(c[i].rel_mse);
-      const double w = (std::log(e) - a) / (b - a);
-      return std::exp((1 - w) * std::log(c[i - 1].time_ms) + w * std::log(c[i].time_ms));
-    }
-  return -1.0;
-}
 
 // The reference's time to our error. Only interpolated inside the curve: below its lowest error
 // the answer is a lower bound (its last point, bound ">"), above its 1-spp error an upper one
@@ -70,7 +58,7 @@ EqualError equal_error(const std::vector<CurvePoint>& curve, double our_error, d
   if (curve.front().rel_mse <= our_error) {
     eq.ref_ms = curve.front().time_ms;
     eq.bound = "<=";
-  } else if (const double t = time_for_error(curve, our_error); t < 0.0) {
+  } else if (const double t = tools::time_for_error(curve, our_error); t < 0.0) {
     eq.ref_ms = curve.back().time_ms;
     eq.bound = ">";
   } else {
@@ -169,13 +157,6 @@ struct Result {
   bool pareto = false;
   EqualError eq;
 };
-
-ImageF rgb(const ImageF& rgba) {
-  ImageF out(rgba.width, rgba.height, 3);
-  for (size_t i = 0; i < size_t(rgba.width) * rgba.height; ++i)
-    for (int c = 0; c < 3; ++c) out.texels[i * 3 + c] = rgba.texels[i * rgba.channels + c];
-  return out;
-}
 
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
@@ -329,12 +310,7 @@ int main(int argc, char** argv) {
     bool truth_hit = false;
     Clock::time_point t0 = Clock::now();
     const reference::ReferenceImage truth = reference::render_cached(*tracer, inputs, st, &rcache, m.name, &truth_hit);
-    double truth_noise = 0.0;  // the relMSE the truth's own noise adds to every measurement
-    for (size_t i = 0; i < truth.variance.texels.size(); ++i) {
-      const double y = truth.radiance.texels[i];
-      truth_noise += truth.variance.texels[i] / (y * y + kRelMseEpsilon);
-    }
-    truth_noise /= double(truth.variance.texels.size());
+    const double truth_noise = tools::truth_relmse_noise(truth);  // added to every measurement
     const std::string truth_line = fmt::format(
         "the reference tracer, mode combined, {} spp, seed {:#x}, {} ({:.1f} s of tracing, {:.1f} s here); its own "
         "noise adds relMSE ~{:.1e}",
@@ -463,7 +439,7 @@ int main(int argc, char** argv) {
       r.setting = s;
       r.frame_median_ms = median(times);
       r.frame_min_ms = *std::min_element(times.begin(), times.end());
-      const ImageF image = rgb(*last.radiance);
+      const ImageF image = tools::rgb_of(*last.radiance);
       r.surfaces = compare_images(image, truth.radiance, &truth.coverage);
       r.all = compare_images(image, truth.radiance);
       const BakeRecord& rec = bake_records.at({s.resolution, s.terms});

@@ -31,37 +31,6 @@ struct CurvePoint {
   double time_ms, rel_mse;
 };
 
-// log-log interpolation of the curve at time t (clamped to its ends).
-double error_at_time(const std::vector<CurvePoint>& c, double t) {
-  if (t <= c.front().time_ms) return c.front().rel_mse;
-  for (size_t i = 1; i < c.size(); ++i)
-    if (t <= c[i].time_ms) {
-      const double a = std::log(c[i - 1].time_ms), b = std::log(c[i].time_ms);
-      const double w = (std::log(t) - a) / (b - a);
-      return std::exp((1 - w) * std::log(c[i - 1].rel_mse) + w * std::log(c[i].rel_mse));
-    }
-  return c.back().rel_mse;
-}
-
-// The time at which the curve first reaches relMSE e (log-log interpolation); < 0 if never.
-double time_for_error(const std::vector<CurvePoint>& c, double e) {
-  if (c.front().rel_mse <= e) return c.front().time_ms;
-  for (size_t i = 1; i < c.size(); ++i)
-    if (c[i].rel_mse <= e) {
-      const double a = std::log(c[i - 1].rel_mse), b = std::log(c[i].rel_mse);
-      const double w = (std::log(e) - a) / (b - a);
-      return std::exp((1 - w) * std::log(c[i - 1].time_ms) + w * std::log(c[i].time_ms));
-    }
-  return -1.0;
-}
-
-ImageF rgb(const ImageF& rgba) {
-  ImageF out(rgba.width, rgba.height, 3);
-  for (size_t i = 0; i < size_t(rgba.width) * rgba.height; ++i)
-    for (int c = 0; c < 3; ++c) out.texels[i * 3 + c] = rgba.texels[i * rgba.channels + c];
-  return out;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -151,12 +120,7 @@ int main(int argc, char** argv) {
       st.on_progress = tools::terminal_progress("truth " + map_path.filename().string());
       const reference::ReferenceImage truth =
           reference::render_cached(*tracer, inputs, st, &rcache, m.name + "-" + map_path.stem().string());
-      double truth_noise = 0.0;
-      for (size_t i = 0; i < truth.variance.texels.size(); ++i) {
-        const double y = truth.radiance.texels[i];
-        truth_noise += truth.variance.texels[i] / (y * y + kRelMseEpsilon);
-      }
-      truth_noise /= double(truth.variance.texels.size());
+      const double truth_noise = tools::truth_relmse_noise(truth);  // added to every measurement
       // The reference's own curve (surfaces), for the equal-time comparison.
       std::vector<CurvePoint> curve;
       st.spp = curve_spp;
@@ -186,12 +150,12 @@ int main(int argc, char** argv) {
           double direct_ms = 0.0;
           for (const graph::PassTiming& t : frame.report.passes)
             if (t.name == "sg-direct" || t.name == "vertex-visibility") direct_ms += t.gpu_ms;
-          const ImageF image = rgb(*frame.radiance);
+          const ImageF image = tools::rgb_of(*frame.radiance);
           const ImageMetrics surf = compare_images(image, truth.radiance, &truth.coverage);
           const ImageMetrics all = compare_images(image, truth.radiance);
           const double frame_ms = frame.report.gpu_total_ms;
-          const double ref_err = error_at_time(curve, frame_ms);
-          const double ref_time = time_for_error(curve, surf.total.rel_mse);
+          const double ref_err = tools::error_at_time(curve, frame_ms);
+          const double ref_time = tools::time_for_error(curve, surf.total.rel_mse);
           fmt::print("| {} | {} | {} | {:.4f} | {:.4f} | {:.4f} | {:.3f} | {:.1f} | {:.4f} | {} |\n", map_path.filename().string(), k,
                      passes::to_string(cosine), surf.total.rel_mse, surf.total.mean_rel_error, all.total.rel_mse,
                      fit.fit_error, frame_ms, ref_err,

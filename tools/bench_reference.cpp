@@ -77,12 +77,7 @@ int main(int argc, char** argv) {
     st.on_progress = tools::terminal_progress("truth");
     bool hit = false;
     const reference::ReferenceImage truth = reference::render_cached(*tracer, inputs, st, &cache, m.name, &hit);
-    double truth_noise = 0.0;  // the relMSE the truth's own noise adds to every measurement
-    for (size_t i = 0; i < truth.variance.texels.size(); ++i) {
-      const double y = truth.radiance.texels[i];
-      truth_noise += truth.variance.texels[i] / (y * y + kRelMseEpsilon);
-    }
-    truth_noise /= double(truth.variance.texels.size());
+    const double truth_noise = tools::truth_relmse_noise(truth);  // added to every measurement
     fmt::print("bench_reference: scene '{}' ({}), {}x{}, mode {}, {} thread(s)\n", m.name, m.source, st.width, st.height,
                mode_name, std::thread::hardware_concurrency());
     fmt::print("  truth: {} spp, seed {}, {} ({:.1f} s of tracing, {:.2f} Mrays/s); its own noise adds relMSE ~{:.2e}\n",

@@ -1015,7 +1015,9 @@ TEST(RenderTool, KilledSequenceResumesWithSkipExisting) {
     ExrContents exr = read_exr(path);
     EXPECT_EQ(metadata_of(exr)["sgbounce:frame"], std::to_string(f));
     EXPECT_EQ(exr.image.width, 96u);
-    if (times.count(f)) EXPECT_EQ(fs::last_write_time(path), times[f]) << "a frame written whole was rendered again";
+    if (times.count(f)) {
+      EXPECT_EQ(fs::last_write_time(path), times[f]) << "a frame written whole was rendered again";
+    }
   }
   EXPECT_TRUE(temporaries_in(dir).empty());
   ToolRun again = run(command + " --skip-existing");

@@ -10,19 +10,16 @@ boxes taken through each node's world transform (the 8 corners of each box, so a
 a conservative box). The output is deterministic: rerunning the script rewrites the same bytes.
 
 Usage: tools/scripts/make_bunny_floor.py [--input scenes/bunny_low.glb] [--output scenes/bunny_floor.glb]
-Standard library only (json, struct).
+Standard library only, with glb.py beside it (GLB reading and writing, node transforms).
 """
 import argparse
-import json
 import math
 import os
 import struct
 import sys
 
-GLB_MAGIC = b"glTF"
-CHUNK_JSON = 0x4E4F534A
-CHUNK_BIN = 0x004E4942
-FLOAT = 5126
+from glb import FLOAT, IDENTITY, InputError, local_transform, mat_mul, pad, read_glb, transform_point, write_glb
+
 UNSIGNED_INT = 5125
 ARRAY_BUFFER = 34962
 ELEMENT_ARRAY_BUFFER = 34963
@@ -38,89 +35,7 @@ FLOOR_CELLS = 32  # grid cells per side (33 x 33 vertices): the bake works per v
 FLOOR_GAP_FACTOR = 1e-3
 
 
-class InputError(Exception):
-    pass
-
-
-def read_glb(path):
-    with open(path, "rb") as f:
-        data = f.read()
-    if len(data) < 12:
-        raise InputError(f"{path}: {len(data)} bytes, too short for a GLB header (12 bytes)")
-    magic, version, length = struct.unpack_from("<4sII", data, 0)
-    if magic != GLB_MAGIC or version != 2:
-        raise InputError(f"{path}: not a glTF 2.0 binary (magic {magic!r}, version {version})")
-    if length != len(data):
-        raise InputError(f"{path}: header says {length} bytes, the file has {len(data)}")
-    doc, bin_chunk, offset = None, b"", 12
-    while offset < len(data):
-        if offset + 8 > len(data):
-            raise InputError(f"{path}: truncated chunk header at byte {offset}")
-        chunk_length, chunk_type = struct.unpack_from("<II", data, offset)
-        body = data[offset + 8 : offset + 8 + chunk_length]
-        if len(body) != chunk_length:
-            raise InputError(f"{path}: chunk at byte {offset} claims {chunk_length} bytes, {len(body)} remain")
-        if chunk_type == CHUNK_JSON and doc is None:
-            doc = json.loads(body.decode("utf-8"))
-        elif chunk_type == CHUNK_BIN and not bin_chunk:
-            bin_chunk = body
-        offset += 8 + chunk_length
-    if doc is None:
-        raise InputError(f"{path}: no JSON chunk")
-    if len(doc.get("buffers", [])) != 1 or "uri" in doc["buffers"][0]:
-        raise InputError(f"{path}: expected exactly one buffer, the GLB's BIN chunk")
-    return doc, bin_chunk
-
-
-def pad(data, byte):
-    return data + byte * (-len(data) % 4)
-
-
-def write_glb(path, doc, bin_chunk):
-    text = pad(json.dumps(doc, separators=(",", ":")).encode("utf-8"), b" ")
-    binary = pad(bin_chunk, b"\0")
-    length = 12 + 8 + len(text) + 8 + len(binary)
-    out = struct.pack("<4sII", GLB_MAGIC, 2, length)
-    out += struct.pack("<II", len(text), CHUNK_JSON) + text
-    out += struct.pack("<II", len(binary), CHUNK_BIN) + binary
-    tmp = path + ".tmp"
-    with open(tmp, "wb") as f:
-        f.write(out)
-    os.replace(tmp, path)
-    return length
-
-
 # --- transforms: 4x4 column-major lists, as glTF stores them -----------------------------------
-
-IDENTITY = [1.0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 1.0]
-
-
-def mat_mul(a, b):
-    return [sum(a[k * 4 + r] * b[c * 4 + k] for k in range(4)) for c in range(4) for r in range(4)]
-
-
-def local_transform(node):
-    if "matrix" in node:
-        return [float(x) for x in node["matrix"]]
-    tx, ty, tz = node.get("translation", [0.0, 0.0, 0.0])
-    x, y, z, w = node.get("rotation", [0.0, 0.0, 0.0, 1.0])
-    sx, sy, sz = node.get("scale", [1.0, 1.0, 1.0])
-    n = math.sqrt(x * x + y * y + z * z + w * w) or 1.0
-    x, y, z, w = x / n, y / n, z / n, w / n
-    rot = [  # columns of the rotation matrix of the unit quaternion (x, y, z, w)
-        [1 - 2 * (y * y + z * z), 2 * (x * y + z * w), 2 * (x * z - y * w)],
-        [2 * (x * y - z * w), 1 - 2 * (x * x + z * z), 2 * (y * z + x * w)],
-        [2 * (x * z + y * w), 2 * (y * z - x * w), 1 - 2 * (x * x + y * y)],
-    ]
-    s = [sx, sy, sz]
-    m = []
-    for c in range(3):
-        m += [rot[c][0] * s[c], rot[c][1] * s[c], rot[c][2] * s[c], 0.0]
-    return m + [tx, ty, tz, 1.0]
-
-
-def transform_point(m, p):
-    return [m[r] * p[0] + m[4 + r] * p[1] + m[8 + r] * p[2] + m[12 + r] for r in range(3)]
 
 
 def mesh_instances(doc):
