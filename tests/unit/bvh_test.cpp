@@ -33,10 +33,6 @@ using test::WarningCapture;
 constexpr float kInf = std::numeric_limits<float>::infinity();
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 
-#define EXPECT_CONTAINS(haystack, needle)                                                        \
-  EXPECT_NE(std::string(haystack).find(needle), std::string::npos)                               \
-      << "expected to find \"" << (needle) << "\" in:\n  " << (haystack)
-
 std::string str(glm::vec3 v) { return fmt::format("({:.9g}, {:.9g}, {:.9g})", v.x, v.y, v.z); }
 
 struct Box {

@@ -27,39 +27,8 @@ using test::WarningCapture;
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-#define EXPECT_CONTAINS(haystack, needle)                                                        \
-  EXPECT_NE(std::string(haystack).find(needle), std::string::npos)                               \
-      << "expected to find \"" << (needle) << "\" in:\n  " << (haystack)
+fs::path test_dir() { return test::fresh_test_dir("camera_animation_test"); }
 
-#define EXPECT_VEC3_NEAR(a, b, tol)                                                                     \
-  EXPECT_LE(glm::length(glm::dvec3(a) - glm::dvec3(b)), (tol))                                          \
-      << "got (" << (a).x << ", " << (a).y << ", " << (a).z << "), expected (" << (b).x << ", " << (b).y \
-      << ", " << (b).z << ")"
-
-// A fresh, empty folder for the current test.
-fs::path test_dir() {
-  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  const std::string name = std::string(info->test_suite_name()) + "." + info->name();
-  const fs::path dir = fs::path(SGB_TEST_OUTPUT_DIR) / "camera_animation_test" / name;
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
-
-std::string base64(const std::vector<unsigned char>& data) {
-  static const char* digits = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string out;
-  for (size_t i = 0; i < data.size(); i += 3) {
-    uint32_t v = uint32_t(data[i]) << 16;
-    if (i + 1 < data.size()) v |= uint32_t(data[i + 1]) << 8;
-    if (i + 2 < data.size()) v |= data[i + 2];
-    out += digits[(v >> 18) & 63];
-    out += digits[(v >> 12) & 63];
-    out += i + 1 < data.size() ? digits[(v >> 6) & 63] : '=';
-    out += i + 2 < data.size() ? digits[v & 63] : '=';
-  }
-  return out;
-}
 
 // Builds small glTF files with a data-URI buffer, as gltf_test.cpp does: one triangle at the origin,
 // a perspective camera (yfov 0.5 rad), nodes, and animations whose samplers are appended here.
@@ -125,7 +94,7 @@ class AnimationBuilder {
 
   std::string write(const fs::path& path) {
     json doc = doc_;
-    const std::string uri = "data:application/octet-stream;base64," + base64(bin_);
+    const std::string uri = "data:application/octet-stream;base64," + test::base64(bin_);
     doc["buffers"] = json::array({{{"byteLength", bin_.size()}, {"uri", uri}}});
     std::ofstream(path) << doc.dump(1);
     return path.string();

@@ -25,10 +25,6 @@ constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 constexpr float kInf = std::numeric_limits<float>::infinity();
 constexpr uint32_t kBarStart = kErrorBarGapRows;  // first colour-bar row below an image of height 0
 
-#define EXPECT_CONTAINS(haystack, needle)                                                        \
-  EXPECT_NE(std::string(haystack).find(needle), std::string::npos)                               \
-      << "expected to find \"" << (needle) << "\" in:\n  " << (haystack)
-
 fs::path test_dir() {
   const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
   const fs::path dir = fs::path(SGB_TEST_OUTPUT_DIR) / "error_image_test" /

@@ -28,46 +28,14 @@ using test::WarningCapture;
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-#define EXPECT_CONTAINS(haystack, needle)                                                        \
-  EXPECT_NE(std::string(haystack).find(needle), std::string::npos)                               \
-      << "expected to find \"" << (needle) << "\" in:\n  " << (haystack)
-
-#define EXPECT_VEC3_NEAR(a, b, tol)                                                                     \
-  EXPECT_LE(glm::length(glm::dvec3(a) - glm::dvec3(b)), (tol))                                          \
-      << "got (" << (a).x << ", " << (a).y << ", " << (a).z << "), expected (" << (b).x << ", " << (b).y \
-      << ", " << (b).z << ")"
-
 std::string scene_file(const char* name) {
   const fs::path path = fs::path(SGB_SCENES_DIR) / name;
   EXPECT_TRUE(fs::exists(path)) << path << " is missing: the meshes belong in the repository's scenes/";
   return path.string();
 }
 
-// A fresh, empty folder for the current test.
-fs::path test_dir() {
-  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  const fs::path dir = fs::path(SGB_TEST_OUTPUT_DIR) / "gltf_test" / (std::string(info->test_suite_name()) + "." + info->name());
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
+fs::path test_dir() { return test::fresh_test_dir("gltf_test"); }
 
-
-
-std::string base64(const std::vector<unsigned char>& data) {
-  static const char* digits = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string out;
-  for (size_t i = 0; i < data.size(); i += 3) {
-    uint32_t v = uint32_t(data[i]) << 16;
-    if (i + 1 < data.size()) v |= uint32_t(data[i + 1]) << 8;
-    if (i + 2 < data.size()) v |= data[i + 2];
-    out += digits[(v >> 18) & 63];
-    out += digits[(v >> 12) & 63];
-    out += i + 1 < data.size() ? digits[(v >> 6) & 63] : '=';
-    out += i + 2 < data.size() ? digits[v & 63] : '=';
-  }
-  return out;
-}
 
 // Builds small glTF files: one binary buffer that bufferViews are appended to, and the JSON.
 class GltfBuilder {
@@ -118,7 +86,7 @@ class GltfBuilder {
 
   std::string write_gltf(const fs::path& path) {
     json doc = doc_;
-    doc["buffers"] = json::array({{{"byteLength", bin_.size()}, {"uri", "data:application/octet-stream;base64," + base64(bin_)}}});
+    doc["buffers"] = json::array({{{"byteLength", bin_.size()}, {"uri", "data:application/octet-stream;base64," + test::base64(bin_)}}});
     std::ofstream(path) << doc.dump(1);
     return path.string();
   }

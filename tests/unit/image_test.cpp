@@ -36,10 +36,6 @@ namespace fs = std::filesystem;
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 constexpr float kInf = std::numeric_limits<float>::infinity();
 
-#define EXPECT_CONTAINS(haystack, needle)                                                        \
-  EXPECT_NE(std::string(haystack).find(needle), std::string::npos)                               \
-      << "expected to find \"" << (needle) << "\" in:\n  " << (haystack)
-
 // The project's maps live in <repo>/scenes (the build defines SGB_SCENES_DIR).
 fs::path scenes_dir() { return fs::path(SGB_SCENES_DIR); }
 

@@ -102,3 +102,46 @@ def local_transform(node):
 
 def transform_point(m, p):
     return [m[r] * p[0] + m[4 + r] * p[1] + m[8 + r] * p[2] + m[12 + r] for r in range(3)]
+
+
+def scene_roots(doc):
+    nodes = doc.get("nodes", [])
+    if "scenes" in doc and doc["scenes"]:
+        return doc["scenes"][doc.get("scene", 0)].get("nodes", [])
+    children = {c for n in nodes for c in n.get("children", [])}
+    return [i for i in range(len(nodes)) if i not in children]
+
+
+
+def node_instances(doc):
+    """(node index, world matrix) for every node of the default scene, depth first in order."""
+    nodes = doc.get("nodes", [])
+    out, stack = [], [(i, IDENTITY) for i in reversed(scene_roots(doc))]
+    while stack:
+        i, parent = stack.pop()
+        world = mat_mul(parent, local_transform(nodes[i]))
+        out.append((i, world))
+        stack += [(c, world) for c in reversed(nodes[i].get("children", []))]
+    return out
+
+
+
+def world_bounds(doc, path):
+    lo, hi = [math.inf] * 3, [-math.inf] * 3
+    for node, world in node_instances(doc):
+        if "mesh" not in doc["nodes"][node]:
+            continue
+        mesh = doc["nodes"][node]["mesh"]
+        for prim_index, prim in enumerate(doc["meshes"][mesh]["primitives"]):
+            accessor = doc["accessors"][prim["attributes"]["POSITION"]]
+            if "min" not in accessor or "max" not in accessor:
+                raise InputError(f"{path}: mesh {mesh} primitive {prim_index}: POSITION accessor has no min/max")
+            a, b = accessor["min"], accessor["max"]
+            for corner in range(8):
+                p = [b[k] if corner >> k & 1 else a[k] for k in range(3)]
+                w = transform_point(world, p)
+                lo = [min(lo[k], w[k]) for k in range(3)]
+                hi = [max(hi[k], w[k]) for k in range(3)]
+    if lo[0] == math.inf:
+        raise InputError(f"{path}: the default scene has no mesh")
+    return lo, hi

@@ -13,12 +13,11 @@ Usage: tools/scripts/make_bunny_floor.py [--input scenes/bunny_low.glb] [--outpu
 Standard library only, with glb.py beside it (GLB reading and writing, node transforms).
 """
 import argparse
-import math
 import os
 import struct
 import sys
 
-from glb import FLOAT, IDENTITY, InputError, local_transform, mat_mul, pad, read_glb, transform_point, write_glb
+from glb import FLOAT, InputError, pad, read_glb, world_bounds, write_glb
 
 UNSIGNED_INT = 5125
 ARRAY_BUFFER = 34962
@@ -36,42 +35,6 @@ FLOOR_GAP_FACTOR = 1e-3
 
 
 # --- transforms: 4x4 column-major lists, as glTF stores them -----------------------------------
-
-
-def mesh_instances(doc):
-    """(mesh index, world matrix) for every node with a mesh in the default scene's hierarchy."""
-    nodes = doc.get("nodes", [])
-    if "scenes" in doc and doc["scenes"]:
-        roots = doc["scenes"][doc.get("scene", 0)].get("nodes", [])
-    else:
-        children = {c for n in nodes for c in n.get("children", [])}
-        roots = [i for i in range(len(nodes)) if i not in children]
-    out, stack = [], [(i, IDENTITY) for i in roots]
-    while stack:
-        i, parent = stack.pop()
-        world = mat_mul(parent, local_transform(nodes[i]))
-        if "mesh" in nodes[i]:
-            out.append((nodes[i]["mesh"], world))
-        stack += [(c, world) for c in nodes[i].get("children", [])]
-    return out
-
-
-def world_bounds(doc, path):
-    lo, hi = [math.inf] * 3, [-math.inf] * 3
-    for mesh, world in mesh_instances(doc):
-        for prim_index, prim in enumerate(doc["meshes"][mesh]["primitives"]):
-            accessor = doc["accessors"][prim["attributes"]["POSITION"]]
-            if "min" not in accessor or "max" not in accessor:
-                raise InputError(f"{path}: mesh {mesh} primitive {prim_index}: POSITION accessor has no min/max")
-            a, b = accessor["min"], accessor["max"]
-            for corner in range(8):
-                p = [b[k] if corner >> k & 1 else a[k] for k in range(3)]
-                w = transform_point(world, p)
-                lo = [min(lo[k], w[k]) for k in range(3)]
-                hi = [max(hi[k], w[k]) for k in range(3)]
-    if lo[0] == math.inf:
-        raise InputError(f"{path}: the default scene has no mesh")
-    return lo, hi
 
 
 def add_view(doc, bin_chunk, data, target):
