@@ -2,7 +2,8 @@
 // dispatch; the first frame also runs the once-per-scene passes), then N frames; per pass the
 // median, 95th percentile, minimum and maximum GPU and CPU times and the frame rate, the peak
 // device and host memory, as a table and optionally as JSON. `time --compare A.json B.json` reads
-// two such files (a before and an after) and prints each pass's ratio B/A.
+// two such files (a before and an after) and prints each pass's ratio B/A. --env-spin times dynamic
+// lighting: the environment turns from frame to frame, so the per-rotation passes run in each.
 #include <fmt/format.h>
 #include <sys/resource.h>
 
@@ -121,6 +122,12 @@ int main(int argc, char** argv) {
   app.add_option("--width,-W", width, "image width (default: the manifest's)")->check(CLI::Range(1u, kMaxImageSide));
   app.add_option("--height,-H", height, "image height (default: the manifest's)")->check(CLI::Range(1u, kMaxImageSide));
   app.add_option("--json", json_path, "also write the results as JSON to this file");
+  double env_spin = 0.0, fps = 24.0;
+  app.add_option("--env-spin", env_spin,
+                 "turn the environment about +Y at this many degrees per second of a sequence at --fps, frame to frame "
+                 "(dynamic lighting: the per-frame vertex-visibility is then in every timed frame)")
+      ->check(CLI::Range(-1e5, 1e5));
+  app.add_option("--fps", fps, "frames per second of the sequence --env-spin turns")->check(CLI::Range(1e-3, 1e4))->capture_default_str();
   std::vector<std::string> compare;
   app.add_option("--compare", compare, "compare two JSON files of earlier runs (A B): per-pass ratios B/A; renders nothing")
       ->expected(2);
@@ -143,7 +150,17 @@ int main(int argc, char** argv) {
     // What a frame of the batch renderer does: render and read the radiance back.
     settings.read_radiance = true;
 
-    for (uint32_t i = 0; i < warmup; ++i) renderer.render(settings);
+    // With --env-spin, frame i of the run (warm-up included) shows the environment turned by
+    // env_spin * i / fps, as render --frames would.
+    const float base_rotation = settings.env_rotation_deg;
+    uint32_t frame_index = 0;
+    const auto next_frame = [&]() {
+      if (env_spin != 0.0)
+        settings.env_rotation_deg = float(std::fmod(double(base_rotation) + env_spin * double(frame_index) / fps, 360.0));
+      ++frame_index;
+      return renderer.render(settings);
+    };
+    for (uint32_t i = 0; i < warmup; ++i) next_frame();
 
     std::vector<std::string> order;
     std::map<std::string, std::vector<double>> gpu, cpu;
@@ -151,7 +168,7 @@ int main(int argc, char** argv) {
     graph::ExecutionReport last;
     for (uint32_t i = 0; i < frames; ++i) {
       auto t0 = std::chrono::steady_clock::now();
-      FrameResult r = renderer.render(settings);
+      FrameResult r = next_frame();
       frame_wall.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
       frame_gpu.push_back(r.report.gpu_total_ms);
       for (const graph::PassTiming& t : r.report.passes) {
@@ -162,15 +179,18 @@ int main(int argc, char** argv) {
       last = std::move(r.report);
     }
 
+    const std::string summary =
+        mode_summary(setup, direct_flags) +
+        (env_spin != 0.0 ? fmt::format(", environment turning at {:g} deg/s at {:g} fps", env_spin, fps) : "");
     fmt::print("time: scene '{}' {}x{} on {} ({}), {} warm-up + {} timed frames, mode {}\n", loaded.manifest.name,
                settings.width, settings.height, context.device_info().name, vk::to_string(context.device_info().type), warmup,
-               frames, mode_summary(setup, direct_flags));
+               frames, summary);
     fmt::print("{:<24} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10}\n", "pass", "gpu med ms", "gpu p95", "gpu min",
                "gpu max", "cpu med ms", "cpu p95", "fps");
     nlohmann::json j;
     j["tool"] = "sgbounce time";
     j["version"] = SGB_VERSION;
-    j["settings"] = mode_summary(setup, direct_flags);
+    j["settings"] = summary;
     j["scene"] = loaded.manifest.name;
     j["width"] = settings.width;
     j["height"] = settings.height;
@@ -183,7 +203,9 @@ int main(int argc, char** argv) {
       double fps = g.median > 0 ? 1000.0 / g.median : 0.0;
       fmt::print("{:<24} {:>10.3f} {:>10.3f} {:>10.3f} {:>10.3f} {:>10.3f} {:>10.3f} {:>10.1f}\n", name, g.median, g.p95,
                  g.min, g.max, c.median, c.p95, fps);
-      j["passes"].push_back({{"name", name}, {"gpu_ms", to_json(g)}, {"cpu_ms", to_json(c)}, {"fps", fps}});
+      // runs: the timed frames the pass ran in (once-per-lighting passes run in fewer, or none).
+      j["passes"].push_back(
+          {{"name", name}, {"runs", gpu[name].size()}, {"gpu_ms", to_json(g)}, {"cpu_ms", to_json(c)}, {"fps", fps}});
     }
     Stats fg = stats_of(frame_gpu), fw = stats_of(frame_wall);
     fmt::print("{:<24} {:>10.3f} {:>10.3f} {:>10.3f} {:>10.3f} {:>10} {:>10} {:>10.1f}\n", "frame (gpu)", fg.median, fg.p95,

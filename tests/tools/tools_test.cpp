@@ -1087,6 +1087,27 @@ TEST(RenderTool, BadSequenceFlagsExitWith2AndWriteNothing) {
   EXPECT_TRUE(fs::is_empty(dir)) << "nothing written, not even a cache";
 }
 
+// time --env-spin: the environment turns from frame to frame, so vertex-visibility (once per
+// rotation) runs in every timed frame; without it, only in the warm-up.
+TEST(TimeTool, EnvSpinTimesThePerRotationPassesInEveryFrame) {
+  const std::string dir = bake_dir("time_spin");
+  const std::string base = kTime + " --scene " + std::string(SGB_SCENES_DIR) +
+                           "/bunny.json --width 16 --height 16 --bake-resolution 8 --bake-terms 4 --lobes 8 --samples 4 "
+                           "--frames 3 --warmup 1 --env-cache " + dir + "/env --bake-cache " + dir + "/cache";
+  const auto vertex_visibility_frames = [&](const std::string& extra) {
+    ToolRun r = run(base + extra + " --json " + dir + "/t.json");
+    EXPECT_EQ(r.exit_code, 0) << r.output;
+    const nlohmann::json j = nlohmann::json::parse(std::ifstream(dir + "/t.json"));
+    for (const auto& p : j["passes"])
+      if (p["name"] == "vertex-visibility") return p["runs"].get<int>();
+    return 0;
+  };
+  EXPECT_EQ(vertex_visibility_frames(""), 0) << "a still environment: vertex-visibility only in the warm-up";
+  EXPECT_EQ(vertex_visibility_frames(" --env-spin 90"), 3) << "a turning one: in every timed frame";
+  ToolRun r = run(base + " --env-spin 90");
+  EXPECT_TRUE(contains(r.output, "environment turning at 90 deg/s at 24 fps")) << r.output;
+}
+
 // time --json then --compare: per-pass ratios of two runs, and clear errors for files that are not
 // timing files.
 TEST(TimeTool, CompareReadsTwoRunsAndPrintsRatios) {
