@@ -28,6 +28,7 @@ layout(constant_id = 0) const uint kFlags = SGB_COSINE_ACCURATE | SGB_SG_DIRECT_
 const bool kAccurate = (kFlags & SGB_SG_DIRECT_FLAG_COSINE_MASK) == SGB_COSINE_ACCURATE;
 const bool kShadows = (kFlags & SGB_SG_DIRECT_FLAG_SHADOWS) != 0u;
 const bool kSpecular = (kFlags & SGB_SG_DIRECT_FLAG_SPECULAR) != 0u;
+const bool kTraced = (kFlags & SGB_SG_DIRECT_FLAG_TRACED) != 0u;
 
 layout(binding = SGB_SG_DIRECT_BINDING_VERTICES) uniform samplerBuffer vertex_texels;
 layout(binding = SGB_SG_DIRECT_BINDING_TRIANGLES) uniform usamplerBuffer triangle_texels;
@@ -148,7 +149,7 @@ void main() {
   // sun): the sun-shadow pass's rays, one bit per lobe; [traced_count, sharp_end) sharp: the
   // interpolated signed angles turned into visible parts here; [sharp_end, K) broad: their diffuse
   // visible parts per vertex (table x), interpolated.
-  uint occluded = params.traced_count > 0u ? imageLoad(sun_mask, pixel).x : 0u;
+  uint occluded = kTraced ? imageLoad(sun_mask, pixel).x : 0u;  // without traced lobes the mask is a 1x1 stand-in
   for (uint k = 0u; k < params.traced_count; ++k) {
     float vis = ((occluded >> k) & 1u) != 0u ? 0.0 : 1.0;
     add_lobe(k, vec2(vis), 0u);

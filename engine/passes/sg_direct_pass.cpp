@@ -77,12 +77,15 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
   if (p.traced_count > 32 || p.traced_count > p.sharp_end || p.sharp_end > p.lobe_count)
     throw Error(fmt::format("sg-direct: lobe ranges traced {} / sharp {} / all {} are out of order", p.traced_count,
                             p.sharp_end, p.lobe_count));
+  const bool traced = p.traced_count > 0;
   const vk::Specialization spec{uint32_t(p.cosine) | (shadows ? SGB_SG_DIRECT_FLAG_SHADOWS : 0u) |
-                                (p.specular ? SGB_SG_DIRECT_FLAG_SPECULAR : 0u)};
+                                (p.specular ? SGB_SG_DIRECT_FLAG_SPECULAR : 0u) | (traced ? SGB_SG_DIRECT_FLAG_TRACED : 0u)};
 
-  // sun-shadow: the traced lobes' shadow rays into a bit mask (all zero without traced lobes).
+  // sun-shadow: the traced lobes' shadow rays into a bit mask. Without traced lobes (--sun-shadows
+  // baked, or no lobe as sharp as a sun) the pass is left out and sg-direct, compiled without the
+  // mask's read, gets a 1x1 stand-in.
   ImageHandle sun_mask;
-  g.add_pass("sun-shadow", [&](PassBuilder& b) {
+  if (traced) g.add_pass("sun-shadow", [&](PassBuilder& b) {
     BufferHandle lobes = b.read(in.lobes, Access::UniformRead);
     b.read(in.scene.bvh.nodes, Access::SampledRead);
     b.read(in.scene.bvh.triangles, Access::SampledRead);
@@ -118,7 +121,9 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
     b.read(in.scene.materials, Access::SampledRead);
     BufferHandle lobes = b.read(in.lobes, Access::UniformRead);
     b.read(in.table, Access::SampledRead);
-    ImageHandle mask = b.read(sun_mask);
+    ImageHandle mask =
+        traced ? b.read(sun_mask)
+               : b.write(b.create("sun-shadow-mask", ImageDesc{1, 1, ImageFormat::R32UI}), Access::StorageReadWrite);
     ImageHandle position = b.read(in.position), normal = b.read(in.normal), geometric = b.read(in.geometric),
                 bary = b.read(in.barycentrics), background = b.read(in.background);
     const ImageDesc desc{p.width, p.height, ImageFormat::RGBA32F};

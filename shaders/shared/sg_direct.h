@@ -31,6 +31,7 @@
 #define SGB_SG_DIRECT_FLAG_COSINE_MASK 3u
 #define SGB_SG_DIRECT_FLAG_SHADOWS 4u    // a vertex-visibility table is bound (else everything is visible)
 #define SGB_SG_DIRECT_FLAG_SPECULAR 8u   // evaluate the GGX lobe (culled when no material is glossy)
+#define SGB_SG_DIRECT_FLAG_TRACED 16u    // lobes are traced: read the sun-shadow pass's mask (else no such pass runs)
 
 // frame.h kGlossyRoughness: below it (or with any metallic) a material's specular lobe is an SG.
 #define SGB_GLOSSY_ROUGHNESS 0.6f

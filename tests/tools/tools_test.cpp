@@ -1108,6 +1108,23 @@ TEST(TimeTool, EnvSpinTimesThePerRotationPassesInEveryFrame) {
   EXPECT_TRUE(contains(r.output, "environment turning at 90 deg/s at 24 fps")) << r.output;
 }
 
+// The sun-shadow pass runs only when lobes are traced: under the park's sun with --sun-shadows
+// traced, not with baked.
+TEST(TimeTool, SunShadowPassRunsOnlyForTracedLobes) {
+  const std::string dir = bake_dir("time_sun");
+  const std::string base = kTime + " --scene " + std::string(SGB_SCENES_DIR) + "/bunny.json --environment " +
+                           std::string(SGB_SCENES_DIR) +
+                           "/rooitou_park_1k.hdr --width 16 --height 16 --bake-resolution 8 --bake-terms 4 --samples 4 "
+                           "--frames 2 --warmup 1 --validation --env-cache " + dir + "/env --bake-cache " + dir + "/cache";
+  ToolRun traced = run(base + " --sun-shadows traced");
+  ToolRun baked = run(base + " --sun-shadows baked");
+  ASSERT_EQ(traced.exit_code, 0) << traced.output;
+  ASSERT_EQ(baked.exit_code, 0) << baked.output;
+  EXPECT_TRUE(contains(traced.output, "\nsun-shadow ")) << traced.output;
+  EXPECT_FALSE(contains(baked.output, "\nsun-shadow ")) << baked.output;
+  EXPECT_TRUE(contains(baked.output, "\nsg-direct ")) << baked.output;
+}
+
 // time --json then --compare: per-pass ratios of two runs, and clear errors for files that are not
 // timing files.
 TEST(TimeTool, CompareReadsTwoRunsAndPrintsRatios) {
