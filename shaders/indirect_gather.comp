@@ -13,6 +13,7 @@
 #include "lib/scene_texels.glsl"
 #include "lib/sg_visibility.glsl"
 #include "lib/environment.glsl"
+#include "lib/camera.glsl"
 
 layout(local_size_x = SGB_INDIRECT_GROUP_X, local_size_y = SGB_INDIRECT_GROUP_Y) in;
 layout(constant_id = SGB_INDIRECT_SPEC_OCTETS) const uint kOctets = 6u;
@@ -38,7 +39,7 @@ layout(binding = SGB_INDIRECT_BINDING_POSITION, rgba32f) uniform readonly image2
 layout(binding = SGB_INDIRECT_BINDING_NORMAL, rgba32f) uniform readonly image2D g_normal;
 layout(binding = SGB_INDIRECT_BINDING_GEOMETRIC, rgba32f) uniform readonly image2D g_geometric;
 layout(binding = SGB_INDIRECT_BINDING_BARY, rgba32f) uniform readonly image2D g_bary;
-layout(binding = SGB_INDIRECT_BINDING_DIFFUSE, rgba32f) uniform readonly image2D direct_diffuse;
+layout(binding = SGB_INDIRECT_BINDING_LOOKUP, rgba32ui) uniform readonly uimage2D screen_lookup;
 layout(binding = SGB_INDIRECT_BINDING_DIRECT, rgba32f) uniform readonly image2D direct_total;
 layout(binding = SGB_INDIRECT_BINDING_INDIRECT, rgba32f) uniform writeonly image2D out_indirect;
 layout(binding = SGB_INDIRECT_BINDING_COMBINED, rgba32f) uniform writeonly image2D out_combined;
@@ -253,12 +254,15 @@ void main() {
       float ndc_x = dot(dir, right) / (z * right2), ndc_y = -dot(dir, up) / (z * up2);
       ivec2 q = ivec2(floor((vec2(ndc_x, ndc_y) * 0.5 + 0.5) * vec2(params.width, params.height)));
       if (q.x >= 0 && q.y >= 0 && q.x < int(params.width) && q.y < int(params.height)) {
-        // The G-buffer's position holds the view depth in w, 0 where nothing was hit.
-        vec4 pk = imageLoad(g_position, q);
-        if (pk.w > 0.0 && length(pk.xyz - xk) <= params.depth_tolerance * d + 1e-4 &&
-            dot(imageLoad(g_normal, q).xyz, x - pk.xyz) > 0.0) {
+        // One texel (sg-direct's lookup image): the surface's distance along q's camera ray (0
+        // where nothing was hit), its normal and its diffuse direct light.
+        uvec4 lk = imageLoad(screen_lookup, q);
+        float tq = uintBitsToFloat(lk.x);
+        vec3 pk = params.camera.eye.xyz + tq * sgb_camera_direction(params.camera, uvec2(q), params.width, params.height);
+        if (tq > 0.0 && length(pk - xk) <= params.depth_tolerance * d + 1e-4 &&
+            dot(sgb_oct_decode(unpackSnorm2x16(lk.y)), x - pk) > 1e-3 * length(x - pk)) {
           found = true;
-          radiance = imageLoad(direct_diffuse, q).rgb;
+          radiance = vec3(unpackHalf2x16(lk.z), unpackHalf2x16(lk.w).x);
           // A glossy hit's specular light depends on the direction: re-evaluated from the stored SG
           // parameters (sg-direct's specLobe and specColor) for x_k -> x, not read as stored.
           if ((kFlags & SGB_INDIRECT_FLAG_GLOSSY) != 0u) {
@@ -267,7 +271,7 @@ void main() {
               vec4 color = imageLoad(direct_spec_color, q);
               uvec4 qt = scene_triangle(triangle_texels, floatBitsToUint(imageLoad(g_geometric, q).w));
               vec2 quv = imageLoad(g_bary, q).xy;
-              radiance += specular_toward(lobe.xyz, normalize(x - pk.xyz), color.rgb, lobe.w, color.a, qt.xyz,
+              radiance += specular_toward(lobe.xyz, normalize(x - pk), color.rgb, lobe.w, color.a, qt.xyz,
                                           vec3(1.0 - quv.x - quv.y, quv));
             }
           }

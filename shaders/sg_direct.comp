@@ -21,6 +21,7 @@
 #include "lib/environment.glsl"
 #include "lib/sg_visibility.glsl"
 #include "lib/scene_texels.glsl"
+#include "lib/octahedral.glsl"
 
 layout(local_size_x = SGB_SG_DIRECT_GROUP_X, local_size_y = SGB_SG_DIRECT_GROUP_Y) in;
 // The variant is compiled in (lavapipe runs both sides of every branch its lanes disagree on).
@@ -29,6 +30,9 @@ const bool kAccurate = (kFlags & SGB_SG_DIRECT_FLAG_COSINE_MASK) == SGB_COSINE_A
 const bool kShadows = (kFlags & SGB_SG_DIRECT_FLAG_SHADOWS) != 0u;
 const bool kSpecular = (kFlags & SGB_SG_DIRECT_FLAG_SPECULAR) != 0u;
 const bool kTraced = (kFlags & SGB_SG_DIRECT_FLAG_TRACED) != 0u;
+const bool kLookup = (kFlags & SGB_SG_DIRECT_FLAG_LOOKUP) != 0u;
+// Without it the three layer images are 1x1 stand-ins: no one reads them (each store costs ~4 ms at 512x512).
+const bool kLayers = (kFlags & SGB_SG_DIRECT_FLAG_LAYERS) != 0u;
 
 layout(binding = SGB_SG_DIRECT_BINDING_VERTICES) uniform samplerBuffer vertex_texels;
 layout(binding = SGB_SG_DIRECT_BINDING_TRIANGLES) uniform usamplerBuffer triangle_texels;
@@ -45,6 +49,7 @@ layout(binding = SGB_SG_DIRECT_BINDING_SPEC_LOBE, rgba32f) uniform writeonly ima
 layout(binding = SGB_SG_DIRECT_BINDING_SPEC_COLOR, rgba32f) uniform writeonly image2D out_spec_color;
 layout(binding = SGB_SG_DIRECT_BINDING_TOTAL, rgba32f) uniform writeonly image2D out_total;
 layout(binding = SGB_SG_DIRECT_BINDING_SUN_MASK, r32ui) uniform readonly uimage2D sun_mask;
+layout(binding = SGB_SG_DIRECT_BINDING_LOOKUP, rgba32ui) uniform writeonly uimage2D out_lookup;
 layout(push_constant, std430) uniform Params { SgDirectParams params; };
 
 
@@ -101,10 +106,13 @@ void main() {
   vec4 ng_tri = imageLoad(g_geometric, pixel);
   uint tri = floatBitsToUint(ng_tri.w);
   if (tri == SGB_BVH_INVALID) {
-    imageStore(out_diffuse, pixel, vec4(0.0));
-    imageStore(out_spec_lobe, pixel, vec4(0.0));
-    imageStore(out_spec_color, pixel, vec4(0.0));
+    if (kLayers) {
+      imageStore(out_diffuse, pixel, vec4(0.0));
+      imageStore(out_spec_lobe, pixel, vec4(0.0));
+      imageStore(out_spec_color, pixel, vec4(0.0));
+    }
     imageStore(out_total, pixel, imageLoad(background, pixel));
+    if (kLookup) imageStore(out_lookup, pixel, uvec4(0u));
     return;
   }
   vec3 x = imageLoad(g_position, pixel).xyz;
@@ -173,8 +181,15 @@ void main() {
   float intensity = params.env.intensity;
   vec3 diffuse = acc_diffuse * diffuse_albedo * intensity;
   vec3 spec = (acc_spec + acc_rough) * intensity;
-  imageStore(out_diffuse, pixel, vec4(diffuse, 1.0));
-  imageStore(out_spec_lobe, pixel, px_specular ? vec4(n, ndf_sharpness) : vec4(0.0));
-  imageStore(out_spec_color, pixel, px_specular ? vec4(px_f0, px_ndf_amplitude) : vec4(0.0));
+  if (kLayers) {
+    imageStore(out_diffuse, pixel, vec4(diffuse, 1.0));
+    imageStore(out_spec_lobe, pixel, px_specular ? vec4(n, ndf_sharpness) : vec4(0.0));
+    imageStore(out_spec_color, pixel, px_specular ? vec4(px_f0, px_ndf_amplitude) : vec4(0.0));
+  }
   imageStore(out_total, pixel, vec4(emission + diffuse + spec, 1.0));
+  if (kLookup) {
+    vec3 d = min(diffuse, vec3(65504.0));
+    imageStore(out_lookup, pixel, uvec4(floatBitsToUint(length(x - params.camera.eye.xyz)), packSnorm2x16(sgb_oct_encode(n)),
+                                        packHalf2x16(d.rg), packHalf2x16(vec2(d.b, 0.0))));
+  }
 }

@@ -317,6 +317,9 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
     dp.env_intensity = s.env_intensity;
     dp.cosine = s.cosine;
     dp.specular = specular;
+    dp.lookup = indirect;  // the gather reads sg-direct's packed lookup image
+    // The layer images: for the AOVs, and for the glossy gather's re-evaluation (spec lobe, colour).
+    dp.layers = s.read_direct_aovs || (indirect && any_glossy_);
     dp.shadows = shadows;
     for (uint32_t k = 0; k < lobe_count_; ++k) {
       if (k < 32 && s.traced_shadow_sharpness > 0.0f && lobe_sharpness_[k] >= s.traced_shadow_sharpness) dp.traced_count = k + 1;
@@ -349,7 +352,7 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
       const passes::DistanceMapBuffers maps{map_mean_->import(g), map_basis_->import(g), map_coefficients_->import(g),
                                             map_mean_->texel_view(), map_basis_->texel_view(), map_coefficients_->texel_view(), map_resolution_, map_terms_, map_scale_, map_miss_below_};
       const passes::IndirectOutputs io = passes::add_indirect_gather_pass(
-          g, {scene, maps, primary.position, primary.normal, primary.geometric, primary.barycentrics, direct.diffuse, direct.total, irradiance,
+          g, {scene, maps, primary.position, primary.normal, primary.geometric, primary.barycentrics, direct.lookup, direct.total, irradiance,
               lobes, table, table_texels, direct.spec_lobe, direct.spec_color},
           ip);
       radiance = s.shading == Shading::Combined ? io.combined : io.indirect;

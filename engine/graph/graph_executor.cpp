@@ -89,6 +89,8 @@ VkFormat to_vk_format(ImageFormat f) {
       return VK_FORMAT_R32_UINT;
     case ImageFormat::RGBA8:
       return VK_FORMAT_R8G8B8A8_UNORM;
+    case ImageFormat::RGBA32UI:
+      return VK_FORMAT_R32G32B32A32_UINT;
   }
   throw Error("unknown ImageFormat");
 }

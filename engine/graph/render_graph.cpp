@@ -658,6 +658,7 @@ const char* to_string(ImageFormat f) {
     case ImageFormat::R32F: return "r32f";
     case ImageFormat::R32UI: return "r32ui";
     case ImageFormat::RGBA8: return "rgba8";
+    case ImageFormat::RGBA32UI: return "rgba32ui";
   }
   return "unknown-format";
 }
@@ -670,6 +671,7 @@ uint32_t bytes_per_texel(ImageFormat f) {
     case ImageFormat::R32F: return 4;
     case ImageFormat::R32UI: return 4;
     case ImageFormat::RGBA8: return 4;
+    case ImageFormat::RGBA32UI: return 16;
   }
   return 0;
 }

@@ -64,7 +64,7 @@ enum class ImageLayout : uint8_t { Undefined, General, TransferSrc, TransferDst 
 const char* to_string(ImageLayout layout);
 ImageLayout layout_for(Access access);
 
-enum class ImageFormat : uint32_t { RGBA32F, RGBA16F, RG32F, R32F, R32UI, RGBA8 };
+enum class ImageFormat : uint32_t { RGBA32F, RGBA16F, RG32F, R32F, R32UI, RGBA8, RGBA32UI };
 const char* to_string(ImageFormat f);
 uint32_t bytes_per_texel(ImageFormat f);
 

@@ -65,7 +65,7 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
     b.read(in.maps.basis, Access::SampledRead);
     b.read(in.maps.coefficients, Access::SampledRead);
     ImageHandle position = b.read(in.position), normal = b.read(in.normal), geometric = b.read(in.geometric),
-                bary = b.read(in.barycentrics), diffuse = b.read(in.diffuse), direct = b.read(in.direct);
+                bary = b.read(in.barycentrics), lookup = b.read(in.lookup), direct = b.read(in.direct);
     BufferHandle irradiance = b.read(in.irradiance);
     b.read(in.scene.bvh.nodes, Access::SampledRead);
     b.read(in.scene.bvh.triangles, Access::SampledRead);
@@ -99,7 +99,7 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
           {SGB_INDIRECT_BINDING_NORMAL, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_INDIRECT_BINDING_GEOMETRIC, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_INDIRECT_BINDING_BARY, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
-          {SGB_INDIRECT_BINDING_DIFFUSE, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
+          {SGB_INDIRECT_BINDING_LOOKUP, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_INDIRECT_BINDING_DIRECT, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_INDIRECT_BINDING_INDIRECT, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_INDIRECT_BINDING_COMBINED, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
@@ -127,7 +127,7 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
                              .storage_image(SGB_INDIRECT_BINDING_NORMAL, ctx.view(normal))
                              .storage_image(SGB_INDIRECT_BINDING_GEOMETRIC, ctx.view(geometric))
                              .storage_image(SGB_INDIRECT_BINDING_BARY, ctx.view(bary))
-                             .storage_image(SGB_INDIRECT_BINDING_DIFFUSE, ctx.view(diffuse))
+                             .storage_image(SGB_INDIRECT_BINDING_LOOKUP, ctx.view(lookup))
                              .storage_image(SGB_INDIRECT_BINDING_DIRECT, ctx.view(direct))
                              .storage_image(SGB_INDIRECT_BINDING_INDIRECT, ctx.view(indirect_image))
                              .storage_image(SGB_INDIRECT_BINDING_COMBINED, ctx.view(combined_image))

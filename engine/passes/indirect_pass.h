@@ -34,7 +34,7 @@ struct IndirectInputs {
   SceneBuffers scene;
   DistanceMapBuffers maps;
   graph::ImageHandle position, normal, geometric, barycentrics;  // the G-buffer pass's
-  graph::ImageHandle diffuse, direct;                            // the SG direct pass's
+  graph::ImageHandle lookup, direct;  // the SG direct pass's lookup image (SgDirectParams::lookup) and total
   graph::BufferHandle irradiance;  // vertex-visibility's per-vertex irradiance (the fallback's shading)
   // For glossy scenes (IndirectParams::glossy_materials): a glossy hit's specular light is
   // re-evaluated for the direction back to the gathering point from these.

@@ -79,7 +79,8 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
                             p.sharp_end, p.lobe_count));
   const bool traced = p.traced_count > 0;
   const vk::Specialization spec{uint32_t(p.cosine) | (shadows ? SGB_SG_DIRECT_FLAG_SHADOWS : 0u) |
-                                (p.specular ? SGB_SG_DIRECT_FLAG_SPECULAR : 0u) | (traced ? SGB_SG_DIRECT_FLAG_TRACED : 0u)};
+                                (p.specular ? SGB_SG_DIRECT_FLAG_SPECULAR : 0u) | (traced ? SGB_SG_DIRECT_FLAG_TRACED : 0u) |
+                                (p.lookup ? SGB_SG_DIRECT_FLAG_LOOKUP : 0u) | (p.layers ? SGB_SG_DIRECT_FLAG_LAYERS : 0u)};
 
   // sun-shadow: the traced lobes' shadow rays into a bit mask. Without traced lobes (--sun-shadows
   // baked, or no lobe as sharp as a sun) the pass is left out and sg-direct, compiled without the
@@ -127,11 +128,17 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
     ImageHandle position = b.read(in.position), normal = b.read(in.normal), geometric = b.read(in.geometric),
                 bary = b.read(in.barycentrics), background = b.read(in.background);
     const ImageDesc desc{p.width, p.height, ImageFormat::RGBA32F};
-    out.diffuse = b.write(b.create("direct-diffuse", desc));
-    out.spec_lobe = b.write(b.create("direct-spec-lobe", desc));
-    out.spec_color = b.write(b.create("direct-spec-color", desc));
+    const ImageDesc layer_desc = p.layers ? desc : ImageDesc{1, 1, ImageFormat::RGBA32F};
+    out.diffuse = b.write(b.create("direct-diffuse", layer_desc));
+    out.spec_lobe = b.write(b.create("direct-spec-lobe", layer_desc));
+    out.spec_color = b.write(b.create("direct-spec-color", layer_desc));
     out.total = b.write(b.create("direct-radiance", desc));
-    return [=, o = out, table = in.table_texels, scene = in.scene](PassContext& ctx) {
+    // Without the indirect gather, a 1x1 stand-in that the compiled shader never stores to.
+    const ImageHandle lookup =
+        b.write(b.create("indirect-lookup", p.lookup ? ImageDesc{p.width, p.height, ImageFormat::RGBA32UI}
+                                                      : ImageDesc{1, 1, ImageFormat::RGBA32UI}));
+    if (p.lookup) out.lookup = lookup;
+    return [=, o = out, lookup = lookup, table = in.table_texels, scene = in.scene](PassContext& ctx) {
       static const vk::BindingDecl bindings[] = {
           {SGB_SG_DIRECT_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_SG_DIRECT_BINDING_TRIANGLES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
@@ -148,6 +155,7 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
           {SGB_SG_DIRECT_BINDING_SPEC_COLOR, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_SG_DIRECT_BINDING_TOTAL, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_SG_DIRECT_BINDING_SUN_MASK, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
+          {SGB_SG_DIRECT_BINDING_LOOKUP, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
       };
       vk::ComputePipeline& pipeline = ctx.pipeline("sg_direct", bindings, sizeof(gpu::SgDirectParams), spec);
       ctx.bind(pipeline, vk::DescriptorWriter()
@@ -165,7 +173,8 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
                              .storage_image(SGB_SG_DIRECT_BINDING_SPEC_LOBE, ctx.view(o.spec_lobe))
                              .storage_image(SGB_SG_DIRECT_BINDING_SPEC_COLOR, ctx.view(o.spec_color))
                              .storage_image(SGB_SG_DIRECT_BINDING_TOTAL, ctx.view(o.total))
-                             .storage_image(SGB_SG_DIRECT_BINDING_SUN_MASK, ctx.view(mask)));
+                             .storage_image(SGB_SG_DIRECT_BINDING_SUN_MASK, ctx.view(mask))
+                             .storage_image(SGB_SG_DIRECT_BINDING_LOOKUP, ctx.view(lookup)));
       ctx.push_constants(pipeline, push);
       ctx.dispatch((push.width + SGB_SG_DIRECT_GROUP_X - 1) / SGB_SG_DIRECT_GROUP_X,
                    (push.height + SGB_SG_DIRECT_GROUP_Y - 1) / SGB_SG_DIRECT_GROUP_Y);

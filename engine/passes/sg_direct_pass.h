@@ -73,13 +73,18 @@ struct SgDirectParams {
   // SGB_BROAD_LOBE_SHARPNESS, the rest are broad.
   uint32_t traced_count = 0;
   uint32_t sharp_end = 0;
+  bool lookup = false;  // also write the indirect gather's lookup image (SgDirectOutputs::lookup)
+  bool layers = true;   // write diffuse, spec_lobe and spec_color (AOVs, the glossy gather); false: 1x1 stand-ins
 };
 
 struct SgDirectOutputs {
+  // diffuse, spec_lobe, spec_color: 1x1 stand-ins unless SgDirectParams::layers.
   graph::ImageHandle diffuse;     // rgb diffuse direct radiance, a: 1 on geometry
   graph::ImageHandle spec_lobe;   // xyz NDF lobe axis (shading normal), w: sharpness 2 / alpha^2 (0 without specular)
   graph::ImageHandle spec_color;  // rgb F0, a: NDF lobe amplitude 1 / (pi alpha^2)
   graph::ImageHandle total;       // total direct radiance, the background where nothing was hit
+  graph::ImageHandle lookup;      // with SgDirectParams::lookup: rgba32ui, what the indirect gather reads at a
+                                  // hit pixel in one texel (layout: shared/sg_direct.h); else invalid
 };
 
 SgDirectOutputs add_sg_direct_pass(graph::Graph& graph, const SgDirectInputs& in, const SgDirectParams& params);

@@ -6,18 +6,7 @@
 // and kFlags, and includes shared/sg.h, shared/sg_direct.h, lib/gltf_brdf.glsl,
 // lib/sg_specular.glsl, lib/sg_visibility.glsl and lib/environment.glsl.
 
-// Octahedral encoding of a unit vector into [-1, 1]^2 (the deferred fallback's queue stores it as
-// two snorm16: about 5e-5 rad).
-vec2 sgb_oct_sign(vec2 v) { return vec2(v.x >= 0.0 ? 1.0 : -1.0, v.y >= 0.0 ? 1.0 : -1.0); }
-vec2 sgb_oct_encode(vec3 v) {
-  vec2 p = v.xy / (abs(v.x) + abs(v.y) + abs(v.z));
-  return v.z >= 0.0 ? p : (1.0 - abs(p.yx)) * sgb_oct_sign(p);
-}
-vec3 sgb_oct_decode(vec2 e) {
-  vec3 v = vec3(e, 1.0 - abs(e.x) - abs(e.y));
-  if (v.z < 0.0) v.xy = (1.0 - abs(v.yx)) * sgb_oct_sign(v.xy);
-  return normalize(v);
-}
+#include "lib/octahedral.glsl"
 
 // The SG specular light a glossy surface point reflects toward wo (unit, away from the surface):
 // sg-direct's specular term (shared/sg_direct.h) re-evaluated for that direction, each lobe's

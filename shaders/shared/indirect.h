@@ -35,7 +35,7 @@
 #define SGB_INDIRECT_BINDING_NORMAL 7       // gbuffer-normal, read
 #define SGB_INDIRECT_BINDING_GEOMETRIC 8    // gbuffer-geometric, read
 #define SGB_INDIRECT_BINDING_BARY 9         // gbuffer-barycentrics, read
-#define SGB_INDIRECT_BINDING_DIFFUSE 10     // direct-diffuse (rgb), read
+#define SGB_INDIRECT_BINDING_LOOKUP 10      // sg-direct's lookup image (rgba32ui, layout: shared/sg_direct.h), read
 #define SGB_INDIRECT_BINDING_DIRECT 11      // direct-radiance (total direct, background included), read
 #define SGB_INDIRECT_BINDING_INDIRECT 12    // rgba32f: indirect radiance (rgb), a: share of samples that found no screen hit, written
 #define SGB_INDIRECT_BINDING_COMBINED 13    // rgba32f: direct + indirect, written

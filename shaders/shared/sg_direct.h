@@ -32,6 +32,8 @@
 #define SGB_SG_DIRECT_FLAG_SHADOWS 4u    // a vertex-visibility table is bound (else everything is visible)
 #define SGB_SG_DIRECT_FLAG_SPECULAR 8u   // evaluate the GGX lobe (culled when no material is glossy)
 #define SGB_SG_DIRECT_FLAG_TRACED 16u    // lobes are traced: read the sun-shadow pass's mask (else no such pass runs)
+#define SGB_SG_DIRECT_FLAG_LOOKUP 32u    // write the indirect gather's lookup image (else a 1x1 stand-in is bound)
+#define SGB_SG_DIRECT_FLAG_LAYERS 64u    // write the diffuse, spec-lobe and spec-colour images (AOVs, glossy gather)
 
 // frame.h kGlossyRoughness: below it (or with any metallic) a material's specular lobe is an SG.
 #define SGB_GLOSSY_ROUGHNESS 0.6f
@@ -72,6 +74,12 @@
 #define SGB_SG_DIRECT_BINDING_SPEC_COLOR 12  // rgba32f: rgb specular colour F0 (mix of 0.04 and base by metallic), a: specular occlusion, written
 #define SGB_SG_DIRECT_BINDING_TOTAL 13       // rgba32f: total direct radiance (background where nothing was hit), written
 #define SGB_SG_DIRECT_BINDING_SUN_MASK 14    // r32ui from sun-shadow: bit k set = traced lobe k occluded, read
+// rgba32ui, written with SGB_SG_DIRECT_FLAG_LOOKUP: what the indirect gather's screen-space lookups
+// read at a hit pixel, in one texel (one cache line instead of three images' lines, which bound the
+// gather): x the float bits of the camera ray's distance to the surface (0: nothing hit), y the
+// shading normal (camera-facing) octahedral as packSnorm2x16, z and w the diffuse direct radiance
+// as half floats (r, g | b, 0; clamped to 65504).
+#define SGB_SG_DIRECT_BINDING_LOOKUP 15
 
 // sun-shadow bindings (push constants: SgDirectParams)
 #define SGB_SUN_SHADOW_BINDING_LOBES 0       // SgLightLobe[K], read

@@ -158,12 +158,14 @@ TEST(RenderGraphStrings, ImageFormatsHaveNamesAndTexelSizes) {
   EXPECT_STREQ(to_string(ImageFormat::R32F), "r32f");
   EXPECT_STREQ(to_string(ImageFormat::R32UI), "r32ui");
   EXPECT_STREQ(to_string(ImageFormat::RGBA8), "rgba8");
+  EXPECT_STREQ(to_string(ImageFormat::RGBA32UI), "rgba32ui");
   EXPECT_EQ(bytes_per_texel(ImageFormat::RGBA32F), 16u);
   EXPECT_EQ(bytes_per_texel(ImageFormat::RGBA16F), 8u);
   EXPECT_EQ(bytes_per_texel(ImageFormat::RG32F), 8u);
   EXPECT_EQ(bytes_per_texel(ImageFormat::R32F), 4u);
   EXPECT_EQ(bytes_per_texel(ImageFormat::R32UI), 4u);
   EXPECT_EQ(bytes_per_texel(ImageFormat::RGBA8), 4u);
+  EXPECT_EQ(bytes_per_texel(ImageFormat::RGBA32UI), 16u);
 }
 
 TEST(RenderGraphStrings, GraphErrorCountsProblemsAndListsOnePerLine) {
