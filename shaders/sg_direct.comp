@@ -50,6 +50,7 @@ layout(binding = SGB_SG_DIRECT_BINDING_SPEC_COLOR, rgba32f) uniform writeonly im
 layout(binding = SGB_SG_DIRECT_BINDING_TOTAL, rgba32f) uniform writeonly image2D out_total;
 layout(binding = SGB_SG_DIRECT_BINDING_SUN_MASK, r32ui) uniform readonly uimage2D sun_mask;
 layout(binding = SGB_SG_DIRECT_BINDING_LOOKUP, rgba32ui) uniform writeonly uimage2D out_lookup;
+layout(binding = SGB_SG_DIRECT_BINDING_COSINE_LUT) uniform samplerBuffer cosine_lut;
 layout(push_constant, std430) uniform Params { SgDirectParams params; };
 
 
@@ -80,8 +81,16 @@ void add_lobe(uint k, vec2 vis, const uint kind) {
   float q_len = length(q);
   vec3 dp_axis = q_len > 1e-18 ? q / q_len : n;
   float dp_sharpness = max(q_len, float(SG_MIN_SHARPNESS));
-  float cosine = kAccurate ? sg_clamped_cosine_accurate_at(SgCosineConstants(lobes[k].cosine0, lobes[k].cosine1), cn)
-                           : sg_clamped_cosine_paper(p, lambda, n);
+  float cosine;
+  if (kAccurate) {  // the lobe's table, linear between its entries
+    float u = (clamp(cn, -1.0, 1.0) + 1.0) * (0.5 * float(SGB_COSINE_LUT_INTERVALS));
+    uint i = min(uint(u), SGB_COSINE_LUT_INTERVALS - 1u);
+    vec2 e = texelFetch(cosine_lut, int(k * SGB_COSINE_LUT_INTERVALS + i)).xy;
+    cosine = max(e.x + (u - float(i)) * e.y, 0.0);
+  } else {
+    cosine = kAccurate ? sg_clamped_cosine_accurate_at(SgCosineConstants(lobes[k].cosine0, lobes[k].cosine1), cn)
+                       : sg_clamped_cosine_paper(p, lambda, n);
+  }
   float vis_d = kind == 1u ? visible_part(dp_sharpness, vis.x) : vis.x;
   vec3 h = sg_safe_normalize(v + dp_axis, n);
   float v_dot_h = clamp(dot(v, h), 0.0, 1.0);

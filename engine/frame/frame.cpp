@@ -139,6 +139,20 @@ void FrameRenderer::set_light_lobes(std::span<const gpu::SgLightLobe> lobes) {
   if (prepared.size() > SGB_MAX_LIGHT_LOBES)
     throw InputError(fmt::format("set_light_lobes: {} lobes; the passes take at most {}: fit fewer (--lobes)",
                                  prepared.size(), SGB_MAX_LIGHT_LOBES));
+  // Each lobe's accurate clamped cosine, tabulated for sg-direct (shared/sg_direct.h); lobe k's
+  // table starts at k * SGB_COSINE_LUT_INTERVALS.
+  std::vector<glm::vec2> lut(prepared.size() * SGB_COSINE_LUT_INTERVALS);
+  for (size_t k = 0; k < prepared.size(); ++k) {
+    const gpu::SgCosineConstants c{prepared[k].cosine0, prepared[k].cosine1};
+    float next = gpu::sg_clamped_cosine_accurate_at(c, -1.0f);
+    for (uint32_t i = 0; i < SGB_COSINE_LUT_INTERVALS; ++i) {
+      const float here = next;
+      next = gpu::sg_clamped_cosine_accurate_at(c, -1.0f + 2.0f * float(i + 1) / float(SGB_COSINE_LUT_INTERVALS));
+      lut[k * SGB_COSINE_LUT_INTERVALS + i] = glm::vec2(here, next - here);
+    }
+  }
+  cosine_lut_ = passes::PersistentBuffer::upload(executor_, "cosine-lut", lut.data(), lut.size() * sizeof(glm::vec2),
+                                                 VK_FORMAT_R32G32_SFLOAT);
   prepared.resize(SGB_MAX_LIGHT_LOBES, gpu::SgLightLobe{});
   lobes_ = passes::PersistentBuffer::upload(executor_, "env-lobes", prepared.data(), prepared.size() * sizeof(gpu::SgLightLobe));
   lobe_count_ = uint32_t(lobes.size());
@@ -327,7 +341,8 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
     }
     dp.sharp_end = std::max(dp.sharp_end, dp.traced_count);
     direct = passes::add_sg_direct_pass(g, {scene, lobes, table, table_texels, primary.position, primary.normal, primary.geometric,
-                                            primary.barycentrics, primary.radiance},
+                                            primary.barycentrics, primary.radiance, cosine_lut_->import(g),
+                                            cosine_lut_->texel_view()},
                                         dp);
     radiance = direct.total;
     result.specular = dp.specular;

@@ -122,6 +122,7 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
     b.read(in.scene.materials, Access::SampledRead);
     BufferHandle lobes = b.read(in.lobes, Access::UniformRead);
     b.read(in.table, Access::SampledRead);
+    b.read(in.cosine_lut, Access::SampledRead);
     ImageHandle mask =
         traced ? b.read(sun_mask)
                : b.write(b.create("sun-shadow-mask", ImageDesc{1, 1, ImageFormat::R32UI}), Access::StorageReadWrite);
@@ -138,7 +139,7 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
         b.write(b.create("indirect-lookup", p.lookup ? ImageDesc{p.width, p.height, ImageFormat::RGBA32UI}
                                                       : ImageDesc{1, 1, ImageFormat::RGBA32UI}));
     if (p.lookup) out.lookup = lookup;
-    return [=, o = out, lookup = lookup, table = in.table_texels, scene = in.scene](PassContext& ctx) {
+    return [=, o = out, lookup = lookup, table = in.table_texels, lut = in.cosine_lut_texels, scene = in.scene](PassContext& ctx) {
       static const vk::BindingDecl bindings[] = {
           {SGB_SG_DIRECT_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_SG_DIRECT_BINDING_TRIANGLES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
@@ -156,6 +157,7 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
           {SGB_SG_DIRECT_BINDING_TOTAL, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_SG_DIRECT_BINDING_SUN_MASK, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_SG_DIRECT_BINDING_LOOKUP, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
+          {SGB_SG_DIRECT_BINDING_COSINE_LUT, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
       };
       vk::ComputePipeline& pipeline = ctx.pipeline("sg_direct", bindings, sizeof(gpu::SgDirectParams), spec);
       ctx.bind(pipeline, vk::DescriptorWriter()
@@ -174,7 +176,8 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
                              .storage_image(SGB_SG_DIRECT_BINDING_SPEC_COLOR, ctx.view(o.spec_color))
                              .storage_image(SGB_SG_DIRECT_BINDING_TOTAL, ctx.view(o.total))
                              .storage_image(SGB_SG_DIRECT_BINDING_SUN_MASK, ctx.view(mask))
-                             .storage_image(SGB_SG_DIRECT_BINDING_LOOKUP, ctx.view(lookup)));
+                             .storage_image(SGB_SG_DIRECT_BINDING_LOOKUP, ctx.view(lookup))
+                             .uniform_texel_buffer(SGB_SG_DIRECT_BINDING_COSINE_LUT, lut));
       ctx.push_constants(pipeline, push);
       ctx.dispatch((push.width + SGB_SG_DIRECT_GROUP_X - 1) / SGB_SG_DIRECT_GROUP_X,
                    (push.height + SGB_SG_DIRECT_GROUP_Y - 1) / SGB_SG_DIRECT_GROUP_Y);

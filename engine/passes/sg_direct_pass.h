@@ -57,6 +57,8 @@ struct SgDirectInputs {
   graph::BufferHandle table;   // from add_vertex_visibility_pass (any 16-byte buffer when !shadows: not read)
   VkBufferView table_texels = VK_NULL_HANDLE;  // RG32F uniform texel view of `table` (what sg-direct reads)
   graph::ImageHandle position, normal, geometric, barycentrics, background;  // the G-buffer pass's
+  graph::BufferHandle cosine_lut;                   // the lobes' accurate cosine, tabulated (shared/sg_direct.h)
+  VkBufferView cosine_lut_texels = VK_NULL_HANDLE;  // its RG32F uniform texel view
 };
 
 struct SgDirectParams {

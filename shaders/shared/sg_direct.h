@@ -42,6 +42,12 @@
 // table (x), interpolated by sg-direct; sharper ones keep the signed angle, turned into the visible
 // part per pixel. The lobe-axis entry (y, specular) is always the signed angle.
 #define SGB_BROAD_LOBE_SHARPNESS 100.0f
+// sg-direct reads each lobe's accurate clamped cosine (sg.h) from a per-lobe table of this many
+// intervals over cos in [-1, 1], linear in between: the formula costs four exponentials per lobe
+// and pixel (14 ms of the frame at 512x512 on lavapipe). Against the formula, the paper scene's
+// direct light under the three maps differs by relMSE <= 5e-11 and mean relative 3e-7 (the sun,
+// whose cosine turns over ~0.01, spans ~5 intervals there; max abs 1.2e-4).
+#define SGB_COSINE_LUT_INTERVALS 1024u
 
 // The clamped cosine as one SG (Wang et al. 2009): max(dot(v, n), 0) ~ mu exp(lambda (dot(v, n) - 1)).
 #define SGB_COSINE_SG_SHARPNESS 2.133f
@@ -80,6 +86,9 @@
 // shading normal (camera-facing) octahedral as packSnorm2x16, z and w the diffuse direct radiance
 // as half floats (r, g | b, 0; clamped to 65504).
 #define SGB_SG_DIRECT_BINDING_LOOKUP 15
+// RG32F texel buffer [lobe][SGB_COSINE_LUT_INTERVALS]: (C(c_i), C(c_i+1) - C(c_i)) at
+// c_i = -1 + 2 i / SGB_COSINE_LUT_INTERVALS, the accurate clamped cosine (sg.h) of each lobe, read
+#define SGB_SG_DIRECT_BINDING_COSINE_LUT 16
 
 // sun-shadow bindings (push constants: SgDirectParams)
 #define SGB_SUN_SHADOW_BINDING_LOBES 0       // SgLightLobe[K], read
