@@ -91,7 +91,14 @@ void add_lobe(uint k, vec2 vis, const uint kind) {
     cosine = kAccurate ? sg_clamped_cosine_accurate_at(SgCosineConstants(lobes[k].cosine0, lobes[k].cosine1), cn)
                        : sg_clamped_cosine_paper(p, lambda, n);
   }
-  float vis_d = kind == 1u ? visible_part(dp_sharpness, vis.x) : vis.x;
+  float vis_d = vis.x;
+  if (kind == 1u) {  // sharp: the lobe's table of the visible part against sqrt(sharpness) * ssdf
+    float z = sqrt(dp_sharpness) * clamp(vis.x, -1.5707963, 1.5707963);
+    float u = (clamp(z, -SGB_VISIBLE_LUT_Z, SGB_VISIBLE_LUT_Z) / SGB_VISIBLE_LUT_Z + 1.0) * (0.5 * float(SGB_COSINE_LUT_INTERVALS));
+    uint i = min(uint(u), SGB_COSINE_LUT_INTERVALS - 1u);
+    vec2 e = texelFetch(cosine_lut, int((params.lobe_count + k) * SGB_COSINE_LUT_INTERVALS + i)).xy;
+    vis_d = vis.x >= SGB_UNOCCLUDED ? 1.0 : (vis.x <= SGB_OCCLUDED ? 0.0 : clamp(e.x + (u - float(i)) * e.y, 0.0, 1.0));
+  }
   vec3 h = sg_safe_normalize(v + dp_axis, n);
   float v_dot_h = clamp(dot(v, h), 0.0, 1.0);
   acc_diffuse += a * (vec3(1.0) - schlick(vec3(0.04), v_dot_h)) * (cosine * vis_d);  // the dielectric layer's

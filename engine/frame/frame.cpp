@@ -141,7 +141,23 @@ void FrameRenderer::set_light_lobes(std::span<const gpu::SgLightLobe> lobes) {
                                  prepared.size(), SGB_MAX_LIGHT_LOBES));
   // Each lobe's accurate clamped cosine, tabulated for sg-direct (shared/sg_direct.h); lobe k's
   // table starts at k * SGB_COSINE_LUT_INTERVALS.
-  std::vector<glm::vec2> lut(prepared.size() * SGB_COSINE_LUT_INTERVALS);
+  std::vector<glm::vec2> lut(2 * prepared.size() * SGB_COSINE_LUT_INTERVALS);
+  const size_t visible_base = prepared.size() * SGB_COSINE_LUT_INTERVALS;
+  // visible_part of lib/sg_visibility.glsl at z = sqrt(sharpness) * ssdf (|z| <= 5 < sqrt(sharpness) pi / 2).
+  const auto visible_part = [](float sharpness, float z) {
+    if (z >= SGB_VISIBLE_LUT_Z) return 1.0f;
+    if (z <= -SGB_VISIBLE_LUT_Z) return 0.0f;
+    const float d = std::clamp(z / std::sqrt(sharpness), -1.5707963f, 1.5707963f);
+    return std::clamp(gpu::sg_hemispherical_integral(sharpness, std::sin(d)) / gpu::sg_integral(sharpness), 0.0f, 1.0f);
+  };
+  for (size_t k = 0; k < prepared.size(); ++k) {
+    const float sharpness = prepared[k].axis_sharpness.w;
+    const auto z_at = [](uint32_t i) { return (2.0f * float(i) / float(SGB_COSINE_LUT_INTERVALS) - 1.0f) * SGB_VISIBLE_LUT_Z; };
+    for (uint32_t i = 0; i < SGB_COSINE_LUT_INTERVALS; ++i) {
+      const float here = visible_part(sharpness, z_at(i)), next = visible_part(sharpness, z_at(i + 1));
+      lut[visible_base + k * SGB_COSINE_LUT_INTERVALS + i] = glm::vec2(here, next - here);
+    }
+  }
   for (size_t k = 0; k < prepared.size(); ++k) {
     const gpu::SgCosineConstants c{prepared[k].cosine0, prepared[k].cosine1};
     float next = gpu::sg_clamped_cosine_accurate_at(c, -1.0f);

@@ -48,6 +48,11 @@
 // direct light under the three maps differs by relMSE <= 5e-11 and mean relative 3e-7 (the sun,
 // whose cosine turns over ~0.01, spans ~5 intervals there; max abs 1.2e-4).
 #define SGB_COSINE_LUT_INTERVALS 1024u
+// And each sharp lobe's visible part (sg_visibility.glsl visible_part) as a function of
+// z = sqrt(sharpness) * ssdf over [-SGB_VISIBLE_LUT_Z, SGB_VISIBLE_LUT_Z] (1 or 0 beyond, as
+// visible_part's own cut), tabulated at the lobe's sharpness: the diffuse product's sharpness, which
+// sg-direct passes, differs from it by at most the cosine SG's 2.133, under 2.2% for a sharp lobe.
+#define SGB_VISIBLE_LUT_Z 5.0f
 
 // The clamped cosine as one SG (Wang et al. 2009): max(dot(v, n), 0) ~ mu exp(lambda (dot(v, n) - 1)).
 #define SGB_COSINE_SG_SHARPNESS 2.133f
@@ -86,8 +91,9 @@
 // shading normal (camera-facing) octahedral as packSnorm2x16, z and w the diffuse direct radiance
 // as half floats (r, g | b, 0; clamped to 65504).
 #define SGB_SG_DIRECT_BINDING_LOOKUP 15
-// RG32F texel buffer [lobe][SGB_COSINE_LUT_INTERVALS]: (C(c_i), C(c_i+1) - C(c_i)) at
-// c_i = -1 + 2 i / SGB_COSINE_LUT_INTERVALS, the accurate clamped cosine (sg.h) of each lobe, read
+// RG32F texel buffer [2][lobe][SGB_COSINE_LUT_INTERVALS]: first (C(c_i), C(c_i+1) - C(c_i)) at
+// c_i = -1 + 2 i / SGB_COSINE_LUT_INTERVALS, the accurate clamped cosine (sg.h) of each lobe; then
+// the same of the visible part at z_i = (2 i / SGB_COSINE_LUT_INTERVALS - 1) SGB_VISIBLE_LUT_Z, read
 #define SGB_SG_DIRECT_BINDING_COSINE_LUT 16
 
 // sun-shadow bindings (push constants: SgDirectParams)
