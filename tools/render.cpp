@@ -244,7 +244,6 @@ int main(int argc, char** argv) {
     settings.read_direct_aovs = direct && !no_aovs;
     settings.read_indirect_aovs = setup.indirect && !no_aovs;
     settings.read_aovs = !no_aovs && renderer.bvh_stats() != nullptr;
-    settings.dump_graph = !dump_graph.empty();
 
     if (sequence_mode) {
       fmt::print("render: frames {}-{} of scene '{}' ({}x{}) to {}: {}\n", range.first, range.last, m.name, settings.width,

@@ -18,6 +18,7 @@
 #include "shared/hemisphere.h"
 #include "shared/sg.h"
 #include "shared/sg_direct.h"
+#include "shared/sg_visibility.h"
 #include "passes/persistent_buffer.h"
 #include "shared/gbuffer.h"
 #include "passes/tonemap_pass.h"
@@ -139,33 +140,31 @@ void FrameRenderer::set_light_lobes(std::span<const gpu::SgLightLobe> lobes) {
   if (prepared.size() > SGB_MAX_LIGHT_LOBES)
     throw InputError(fmt::format("set_light_lobes: {} lobes; the passes take at most {}: fit fewer (--lobes)",
                                  prepared.size(), SGB_MAX_LIGHT_LOBES));
-  // Each lobe's accurate clamped cosine, tabulated for sg-direct (shared/sg_direct.h); lobe k's
-  // table starts at k * SGB_COSINE_LUT_INTERVALS.
-  std::vector<glm::vec2> lut(2 * prepared.size() * SGB_COSINE_LUT_INTERVALS);
-  const size_t visible_base = prepared.size() * SGB_COSINE_LUT_INTERVALS;
-  // visible_part of lib/sg_visibility.glsl at z = sqrt(sharpness) * ssdf (|z| <= 5 < sqrt(sharpness) pi / 2).
-  const auto visible_part = [](float sharpness, float z) {
-    if (z >= SGB_VISIBLE_LUT_Z) return 1.0f;
-    if (z <= -SGB_VISIBLE_LUT_Z) return 0.0f;
-    const float d = std::clamp(z / std::sqrt(sharpness), -1.5707963f, 1.5707963f);
-    return std::clamp(gpu::sg_hemispherical_integral(sharpness, std::sin(d)) / gpu::sg_integral(sharpness), 0.0f, 1.0f);
+  // sg-direct's per-lobe tables (shared/sg_direct.h): each lobe's accurate clamped cosine over
+  // cos in [-1, 1], then its visible part over z = sqrt(sharpness) * ssdf in [-Z, Z]; lobe k's
+  // starts at k * SGB_COSINE_LUT_INTERVALS in each half. Entries are (f(x_i), f(x_i+1) - f(x_i)).
+  constexpr uint32_t n = SGB_COSINE_LUT_INTERVALS;
+  std::vector<glm::vec2> lut(2 * prepared.size() * n);
+  const auto tabulate = [&](size_t first, const auto& x_at, const auto& f) {
+    float next = f(x_at(0));
+    for (uint32_t i = 0; i < n; ++i) {
+      const float here = next;
+      next = f(x_at(i + 1));
+      lut[first + i] = glm::vec2(here, next - here);
+    }
   };
   for (size_t k = 0; k < prepared.size(); ++k) {
-    const float sharpness = prepared[k].axis_sharpness.w;
-    const auto z_at = [](uint32_t i) { return (2.0f * float(i) / float(SGB_COSINE_LUT_INTERVALS) - 1.0f) * SGB_VISIBLE_LUT_Z; };
-    for (uint32_t i = 0; i < SGB_COSINE_LUT_INTERVALS; ++i) {
-      const float here = visible_part(sharpness, z_at(i)), next = visible_part(sharpness, z_at(i + 1));
-      lut[visible_base + k * SGB_COSINE_LUT_INTERVALS + i] = glm::vec2(here, next - here);
-    }
-  }
-  for (size_t k = 0; k < prepared.size(); ++k) {
     const gpu::SgCosineConstants c{prepared[k].cosine0, prepared[k].cosine1};
-    float next = gpu::sg_clamped_cosine_accurate_at(c, -1.0f);
-    for (uint32_t i = 0; i < SGB_COSINE_LUT_INTERVALS; ++i) {
-      const float here = next;
-      next = gpu::sg_clamped_cosine_accurate_at(c, -1.0f + 2.0f * float(i + 1) / float(SGB_COSINE_LUT_INTERVALS));
-      lut[k * SGB_COSINE_LUT_INTERVALS + i] = glm::vec2(here, next - here);
-    }
+    tabulate(k * n, [](uint32_t i) { return -1.0f + 2.0f * float(i) / float(n); },
+             [&](float x) { return gpu::sg_clamped_cosine_accurate_at(c, x); });
+    // visible_part at ssdf = z / sqrt(sharpness) (|z| <= Z < sqrt(sharpness) pi / 2), cut as it cuts.
+    const float sharpness = prepared[k].axis_sharpness.w;
+    tabulate((prepared.size() + k) * n, [](uint32_t i) { return (2.0f * float(i) / float(n) - 1.0f) * SGB_VISIBLE_LUT_Z; },
+             [&](float z) {
+      if (z >= SGB_VISIBLE_LUT_Z) return 1.0f;
+      if (z <= -SGB_VISIBLE_LUT_Z) return 0.0f;
+      return gpu::visible_part(sharpness, z / std::sqrt(sharpness));
+    });
   }
   cosine_lut_ = passes::PersistentBuffer::upload(executor_, "cosine-lut", lut.data(), lut.size() * sizeof(glm::vec2),
                                                  VK_FORMAT_R32G32_SFLOAT);

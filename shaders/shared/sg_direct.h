@@ -48,7 +48,7 @@
 // direct light under the three maps differs by relMSE <= 5e-11 and mean relative 3e-7 (the sun,
 // whose cosine turns over ~0.01, spans ~5 intervals there; max abs 1.2e-4).
 #define SGB_COSINE_LUT_INTERVALS 1024u
-// And each sharp lobe's visible part (sg_visibility.glsl visible_part) as a function of
+// And each sharp lobe's visible part (shared/sg_visibility.h) as a function of
 // z = sqrt(sharpness) * ssdf over [-SGB_VISIBLE_LUT_Z, SGB_VISIBLE_LUT_Z] (1 or 0 beyond, as
 // visible_part's own cut), tabulated at the lobe's sharpness: the diffuse product's sharpness, which
 // sg-direct passes, differs from it by at most the cosine SG's 2.133, under 2.2% for a sharp lobe.
