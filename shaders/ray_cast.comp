@@ -13,6 +13,9 @@ layout(std430, binding = SGB_RAY_CAST_BINDING_RAYS) readonly buffer Rays { Ray r
 layout(std430, binding = SGB_RAY_CAST_BINDING_HITS) writeonly buffer Hits { RayHit hits[]; };
 layout(push_constant, std430) uniform Params { RayCastParams params; };
 
+// The register stack's size (tests lower it to exercise the full-stack path).
+layout(constant_id = 0) const int kStackRegisters = SGB_BVH_REGISTER_ENTRIES;
+#define SGB_BVH_STACK_REGISTERS kStackRegisters
 #define SGB_BVH_GROUP_SIZE SGB_RAY_CAST_GROUP
 #include "lib/bvh.glsl"
 

@@ -26,6 +26,9 @@ class RayCaster {
   Result trace(std::span<const gpu::Ray> rays, passes::RayQuery query = passes::RayQuery::Closest,
                uint32_t ignore_triangle = SGB_BVH_INVALID);
 
+  // passes::RayCastParams::register_stack_entries for the traces that follow (tests).
+  uint32_t register_stack_entries = SGB_BVH_REGISTER_ENTRIES;
+
  private:
   vk::Context& context_;
   vk::Allocator allocator_;

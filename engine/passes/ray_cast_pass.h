@@ -16,6 +16,9 @@ struct RayCastParams {
   uint32_t ray_count = 0;
   RayQuery query = RayQuery::Closest;
   uint32_t ignore_triangle = SGB_BVH_INVALID;
+  // Stack entries the traversal keeps in registers, 1 to SGB_BVH_REGISTER_ENTRIES; a ray that
+  // needs more is traced again with the full stack. Lowered only by tests, to exercise that path.
+  uint32_t register_stack_entries = SGB_BVH_REGISTER_ENTRIES;
 };
 
 // Returns "ray-hits" (ray_count * 16 bytes).

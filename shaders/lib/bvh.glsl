@@ -18,6 +18,13 @@
 #ifndef SGB_LIB_BVH_GLSL
 #define SGB_LIB_BVH_GLSL
 
+// How many stack entries stay in registers (at most SGB_BVH_REGISTER_ENTRIES); the ray-cast
+// kernel makes it a specialization constant so that tests can send every ray down the full-stack
+// path.
+#ifndef SGB_BVH_STACK_REGISTERS
+#define SGB_BVH_STACK_REGISTERS SGB_BVH_REGISTER_ENTRIES
+#endif
+
 // Entry k of invocation i at [k * group size + i]: neighbouring invocations touch neighbouring words.
 shared uint sgb_bvh_stack[SGB_BVH_MAX_DEPTH * SGB_BVH_GROUP_SIZE];
 
@@ -65,18 +72,6 @@ vec3 sgb_offset_ray_origin(vec3 p, vec3 ng) {
               abs(p.z) < origin ? p.z + float_scale * ng.z : p_i.z);
 }
 
-// Entry distance of the ray into [lo, hi] if it enters before t_max, else a negative-free miss.
-bool sgb_ray_box(SgbRayQuery q, vec3 lo, vec3 hi, float t_max, out float t_enter) {
-  vec3 t0 = (lo - q.origin) * q.inv_direction;
-  vec3 t1 = (hi - q.origin) * q.inv_direction;
-  vec3 tn = min(t0, t1);
-  vec3 tf = max(t0, t1);
-  float enter = max(max(tn.x, tn.y), max(tn.z, q.t_min));
-  float leave = min(min(tf.x, tf.y), min(tf.z, t_max)) * 1.0000003576;  // 1 + 2 gamma(3)
-  t_enter = enter;
-  return enter <= leave;
-}
-
 // Woop et al.'s test. On a hit closer than t_max, updates t_max and returns the barycentrics of
 // v1 and v2 in uv (Embree's u, v).
 bool sgb_ray_triangle(SgbRayQuery q, vec3 v0, vec3 v1, vec3 v2, inout float t_max, out vec2 uv) {
@@ -109,22 +104,36 @@ bool sgb_ray_triangle(SgbRayQuery q, vec3 v0, vec3 v1, vec3 v2, inout float t_ma
   return true;
 }
 
+// The child boxes' grid seen from the ray: a grid coordinate q along axis a is crossed at
+// t = q * scale_t[a] + origin_t[a], one fused multiply-add instead of decoding the box and then
+// subtracting the origin and scaling. Rounding: t is off by at most a few ulps of |t| (covered by
+// the far distance's 1 + 2 gamma(5), after Ize, JCGT 2013) plus a few ulps of the box's own extent,
+// far less than the extra grid step by which the builder rounds every box outwards.
 struct SgbBvhGrid {
-  vec3 origin;
-  vec3 scale;
+  vec3 scale_t;
+  vec3 origin_t;
 };
 
-SgbBvhGrid sgb_bvh_grid() {
+SgbBvhGrid sgb_bvh_grid(SgbRayQuery q) {
+  vec3 origin = uintBitsToFloat(texelFetch(bvh_node_texels, 0).xyz);
+  vec3 scale = uintBitsToFloat(texelFetch(bvh_node_texels, 1).xyz);
   SgbBvhGrid g;
-  g.origin = uintBitsToFloat(texelFetch(bvh_node_texels, 0).xyz);
-  g.scale = uintBitsToFloat(texelFetch(bvh_node_texels, 1).xyz);
+  g.scale_t = scale * q.inv_direction;
+  g.origin_t = (origin - q.origin) * q.inv_direction;
   return g;
 }
 
-// A child's box, decoded from the 16-bit grid.
-void sgb_bvh_child_box(SgbBvhGrid g, uvec4 c, out vec3 lo, out vec3 hi) {
-  lo = g.origin + vec3(uvec3(c.x & 0xFFFFu, c.x >> 16, c.y & 0xFFFFu)) * g.scale;
-  hi = g.origin + vec3(uvec3(c.y >> 16, c.z & 0xFFFFu, c.z >> 16)) * g.scale;
+// Entry distance of the ray into a child's box (16-bit grid coordinates, shared/bvh.h); true when
+// it enters before t_max.
+bool sgb_ray_child_box(SgbRayQuery q, SgbBvhGrid g, uvec4 c, float t_max, out float t_enter) {
+  vec3 t0 = vec3(uvec3(c.x & 0xFFFFu, c.x >> 16, c.y & 0xFFFFu)) * g.scale_t + g.origin_t;
+  vec3 t1 = vec3(uvec3(c.y >> 16, c.z & 0xFFFFu, c.z >> 16)) * g.scale_t + g.origin_t;
+  vec3 tn = min(t0, t1);
+  vec3 tf = max(t0, t1);
+  float enter = max(max(tn.x, tn.y), max(tn.z, q.t_min));
+  float leave = min(min(tf.x, tf.y), min(tf.z, t_max)) * 1.0000006;  // 1 + 2 gamma(5)
+  t_enter = enter;
+  return enter <= leave;
 }
 
 BvhTriangle sgb_bvh_triangle(uint i) {
@@ -133,78 +142,124 @@ BvhTriangle sgb_bvh_triangle(uint i) {
                      texelFetch(bvh_triangle_texels, b + 2));
 }
 
-// Tests a leaf's triangles; returns true when one of them became the closest hit.
-bool sgb_bvh_leaf(SgbRayQuery q, uint first, uint count, uint ignore_triangle, inout float t_max, inout uint hit_triangle,
-                  inout vec2 hit_uv) {
-  bool found = false;
-  for (uint i = first; i < first + count; ++i) {
-    BvhTriangle tri = sgb_bvh_triangle(i);
-    uint id = floatBitsToUint(tri.v0.w);
-    vec2 uv;
-    if (id != ignore_triangle && sgb_ray_triangle(q, tri.v0.xyz, tri.v1.xyz, tri.v2.xyz, t_max, uv)) {
-      hit_triangle = id;
-      hit_uv = uv;
-      found = true;
+// The traversal loop. Every iteration does one node step and one triangle test: lavapipe runs both
+// sides of every `if` and at least one iteration of every loop (NOTES.md, issue 7), so a loop over
+// a leaf's triangles inside the node loop cost two triangle tests per node step, mostly masked off.
+// Here a hit leaf waits in `cur` until the pending leaf [leaf_first, leaf_end) is done and then
+// becomes the pending leaf, whose triangles are tested one per iteration alongside the node steps.
+//
+// The stack: with full_stack false it lives in registers only (`top` and the 8 below it, shifted
+// on push and pop: a few selects, where shared memory costs a load or store lane by lane), and a
+// push onto a full stack sets `overflow` and ends the loop; with full_stack true the entries below
+// `top` go to shared memory (SGB_BVH_MAX_DEPTH). full_stack is a constant at every call, so the
+// other variant's code is folded away.
+uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore_triangle, bool any_hit,
+                    const bool full_stack, out bool overflow) {
+  const int register_entries = SGB_BVH_STACK_REGISTERS;  // top + at most 8 below
+  int sp = 0;
+  uint top = 0u;
+  uvec4 below0 = uvec4(0u), below1 = uvec4(0u);  // the register stack under `top`, nearest first
+  int spilled = 0;                               // full_stack: entries in shared memory
+  uint cur = 0u;  // a child ref (inner node or leaf) to visit next, SGB_BVH_INVALID when none; the root is inner node 0
+  uint leaf_first = 0u, leaf_end = 0u;
+  uint hit_triangle = SGB_BVH_INVALID;
+  hit_uv = vec2(0.0);
+  overflow = false;
+  SgbBvhGrid grid = sgb_bvh_grid(q);
+  while (true) {
+    // One triangle of the pending leaf.
+    if (leaf_first < leaf_end) {
+      BvhTriangle tri = sgb_bvh_triangle(leaf_first);
+      uint id = floatBitsToUint(tri.v0.w);
+      vec2 uv;
+      if (id != ignore_triangle && sgb_ray_triangle(q, tri.v0.xyz, tri.v1.xyz, tri.v2.xyz, t_max, uv)) {
+        hit_triangle = id;
+        hit_uv = uv;
+      }
+      ++leaf_first;
+    }
+    if (any_hit && hit_triangle != SGB_BVH_INVALID) break;
+    // A leaf in `cur` becomes the pending one once that is done.
+    uint cur_count = cur >> SGB_BVH_COUNT_SHIFT;
+    if (cur != SGB_BVH_INVALID && cur_count > 0u) {
+      uint first = cur & SGB_BVH_INDEX_MASK;
+      bool idle = leaf_first >= leaf_end;
+      if (idle || first == leaf_end) {  // sibling leaves' triangles are contiguous
+        leaf_first = idle ? first : leaf_first;
+        leaf_end = first + cur_count;
+        cur = SGB_BVH_INVALID;
+      }
+    }
+    // Pop.
+    if (cur == SGB_BVH_INVALID) {
+      if (sp == 0) {
+        if (leaf_first >= leaf_end) break;
+      } else {
+        if (!full_stack || sp > spilled) {
+          cur = top;
+          if (!full_stack) {
+            top = below0.x;
+            below0 = uvec4(below0.yzw, below1.x);
+            below1 = uvec4(below1.yzw, 0u);
+          }
+        } else {
+          --spilled;
+          cur = sgb_bvh_stack[uint(spilled) * SGB_BVH_GROUP_SIZE + gl_LocalInvocationIndex];
+        }
+        --sp;
+      }
+    }
+    // One node step: the nearer child hit goes to `cur`, the farther one onto the stack.
+    if (cur != SGB_BVH_INVALID && (cur >> SGB_BVH_COUNT_SHIFT) == 0u) {
+      uvec4 cl = texelFetch(bvh_node_texels, SGB_BVH_HEADER_TEXELS + 2 * int(cur));
+      uvec4 cr = texelFetch(bvh_node_texels, SGB_BVH_HEADER_TEXELS + 2 * int(cur) + 1);
+      float t_left, t_right;
+      bool hit_left = sgb_ray_child_box(q, grid, cl, t_max, t_left) && cl.w != SGB_BVH_INVALID;
+      bool hit_right = sgb_ray_child_box(q, grid, cr, t_max, t_right) && cr.w != SGB_BVH_INVALID;
+      if (hit_left && hit_right) {
+        if (!full_stack && sp == register_entries) {
+          overflow = true;
+          break;
+        }
+        bool left_first = t_left <= t_right;
+        if (full_stack) {
+          if (sp > spilled) {
+            sgb_bvh_stack[uint(spilled) * SGB_BVH_GROUP_SIZE + gl_LocalInvocationIndex] = top;
+            ++spilled;
+          }
+        } else {
+          below1 = uvec4(below0.w, below1.xyz);
+          below0 = uvec4(top, below0.xyz);
+        }
+        top = left_first ? cr.w : cl.w;
+        ++sp;
+        cur = left_first ? cl.w : cr.w;
+      } else {
+        cur = hit_left ? cl.w : (hit_right ? cr.w : SGB_BVH_INVALID);
+      }
     }
   }
-  return found;
+  return hit_triangle;
 }
 
 // Closest hit (any_hit == false) or the first hit found (any_hit == true, for shadow and
 // visibility rays) with t in (t_min, t_max). On a hit, t_max is its distance; returns the triangle
 // id or SGB_BVH_INVALID.
+//
+// The register stack holds 9 entries, enough for almost every ray (on the paper scene's bake
+// rays 0.15% need more). A ray that overflows it is traced again with the full stack, from the
+// root but with the t_max found so far; when no lane overflows, that second loop costs one masked
+// iteration.
 uint sgb_trace(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore_triangle, bool any_hit) {
-  int sp = 0;
-  // The top of the stack stays in a register (`top`, valid when sp > spilled): a pop right after
-  // a push never touches shared memory.
-  uint top = 0u;
-  int spilled = 0;
-  uint node = 0u;
-  uint hit_triangle = SGB_BVH_INVALID;
-  hit_uv = vec2(0.0);
-  SgbBvhGrid grid = sgb_bvh_grid();
-  while (true) {
-    uvec4 cl = texelFetch(bvh_node_texels, SGB_BVH_HEADER_TEXELS + 2 * int(node));
-    uvec4 cr = texelFetch(bvh_node_texels, SGB_BVH_HEADER_TEXELS + 2 * int(node) + 1);
-    vec3 lo, hi;
-    float t_left, t_right;
-    sgb_bvh_child_box(grid, cl, lo, hi);
-    bool hit_left = sgb_ray_box(q, lo, hi, t_max, t_left) && cl.w != SGB_BVH_INVALID;
-    sgb_bvh_child_box(grid, cr, lo, hi);
-    bool hit_right = sgb_ray_box(q, lo, hi, t_max, t_right) && cr.w != SGB_BVH_INVALID;
-    uint left_ref = cl.w & SGB_BVH_INDEX_MASK, left_count = cl.w >> SGB_BVH_COUNT_SHIFT;
-    uint right_ref = cr.w & SGB_BVH_INDEX_MASK, right_count = cr.w >> SGB_BVH_COUNT_SHIFT;
-    if (hit_left && left_count > 0u) {
-      sgb_bvh_leaf(q, left_ref, left_count, ignore_triangle, t_max, hit_triangle, hit_uv);
-      hit_left = false;
-    }
-    if (hit_right && right_count > 0u) {
-      sgb_bvh_leaf(q, right_ref, right_count, ignore_triangle, t_max, hit_triangle, hit_uv);
-      hit_right = false;
-    }
-    if (any_hit && hit_triangle != SGB_BVH_INVALID) break;
-    if (hit_left && hit_right) {
-      bool left_first = t_left <= t_right;
-      if (sp > spilled) {
-        sgb_bvh_stack[uint(spilled) * SGB_BVH_GROUP_SIZE + gl_LocalInvocationIndex] = top;
-        ++spilled;
-      }
-      top = left_first ? right_ref : left_ref;
-      ++sp;
-      node = left_first ? left_ref : right_ref;
-    } else if (hit_left) {
-      node = left_ref;
-    } else if (hit_right) {
-      node = right_ref;
-    } else {
-      if (sp == 0) break;
-      if (sp > spilled) {
-        node = top;
-      } else {
-        --spilled;
-        node = sgb_bvh_stack[uint(spilled) * SGB_BVH_GROUP_SIZE + gl_LocalInvocationIndex];
-      }
-      --sp;
+  bool overflow;
+  uint hit_triangle = sgb_trace_loop(q, t_max, hit_uv, ignore_triangle, any_hit, false, overflow);
+  if (overflow) {
+    vec2 uv;
+    bool unused;
+    uint again = sgb_trace_loop(q, t_max, uv, ignore_triangle, any_hit, true, unused);
+    if (again != SGB_BVH_INVALID) {
+      hit_triangle = again;
+      hit_uv = uv;
     }
   }
   return hit_triangle;

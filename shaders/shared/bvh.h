@@ -23,6 +23,7 @@
 #define SGB_BVH_INDEX_MASK 0x1FFFFFFFu
 #define SGB_BVH_MAX_LEAF 7u
 #define SGB_BVH_HEADER_TEXELS 2
+#define SGB_BVH_REGISTER_ENTRIES 9  // the traversal's register stack (lib/bvh.glsl); deeper stacks retrace
 
 SGB_GPU_BEGIN
 struct BvhHeader {

@@ -364,6 +364,18 @@ TEST_F(BvhTraversalTest, EdgeAndVertexRays) {
                 Expect{.agreement = 0.995, .triangle_agreement = 0.99, .barycentric_edge_checks = false});
 }
 
+// The traversal keeps SGB_BVH_REGISTER_ENTRIES stack entries in registers and traces a ray that
+// needs more again from the root with the full (shared-memory) stack; on the paper scene's bake
+// rays 0.15% do. With one register entry almost every ray takes that second path, which must then
+// agree with Embree just as the first does.
+TEST_F(BvhTraversalTest, FullStackPathAgreesWithEmbree) {
+  caster->register_stack_entries = 1;
+  check_closest("random, full-stack path", raysets::random_rays(lo(), hi(), kRandomRays / 4, 11));
+  check_closest("surface hemisphere, full-stack path",
+                raysets::surface_hemisphere_rays(scene().positions, scene().triangles, kHemisphereRays / 4, 12));
+  check_any("any-hit random, full-stack path", raysets::random_rays(lo(), hi(), 65536, 13));
+}
+
 // ---- Any hit against rtcOccluded1 -------------------------------------------------------------
 
 TEST_F(BvhTraversalTest, AnyHitSurfaceHemisphereRays) {
