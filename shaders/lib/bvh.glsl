@@ -24,6 +24,9 @@
 #ifndef SGB_BVH_STACK_REGISTERS
 #define SGB_BVH_STACK_REGISTERS SGB_BVH_REGISTER_ENTRIES
 #endif
+#ifndef SGB_BVH_STEPS
+#define SGB_BVH_STEPS 2
+#endif
 
 // Entry k of invocation i at [k * group size + i]: neighbouring invocations touch neighbouring words.
 shared uint sgb_bvh_stack[SGB_BVH_MAX_DEPTH * SGB_BVH_GROUP_SIZE];
@@ -109,6 +112,14 @@ bool sgb_ray_triangle(SgbRayQuery q, vec3 v0, vec3 v1, vec3 v2, inout float t_ma
 // subtracting the origin and scaling. Rounding: t is off by at most a few ulps of |t| (covered by
 // the far distance's 1 + 2 gamma(5), after Ize, JCGT 2013) plus a few ulps of the box's own extent,
 // far less than the extra grid step by which the builder rounds every box outwards.
+// min and max as selects: GLSL's min and max return the operand that is not NaN, which lavapipe
+// builds from a compare and a blend around each vminps/vmaxps; a select on `<` is one vminps.
+// The box test's operands are never NaN (no 0 * inf: see sgb_make_ray_query).
+float sgb_fast_min(float a, float b) { return a < b ? a : b; }
+float sgb_fast_max(float a, float b) { return a > b ? a : b; }
+vec3 sgb_fast_min(vec3 a, vec3 b) { return mix(b, a, lessThan(a, b)); }
+vec3 sgb_fast_max(vec3 a, vec3 b) { return mix(b, a, greaterThan(a, b)); }
+
 struct SgbBvhGrid {
   vec3 scale_t;
   vec3 origin_t;
@@ -128,10 +139,10 @@ SgbBvhGrid sgb_bvh_grid(SgbRayQuery q) {
 bool sgb_ray_child_box(SgbRayQuery q, SgbBvhGrid g, uvec4 c, float t_max, out float t_enter) {
   vec3 t0 = vec3(uvec3(c.x & 0xFFFFu, c.x >> 16, c.y & 0xFFFFu)) * g.scale_t + g.origin_t;
   vec3 t1 = vec3(uvec3(c.y >> 16, c.z & 0xFFFFu, c.z >> 16)) * g.scale_t + g.origin_t;
-  vec3 tn = min(t0, t1);
-  vec3 tf = max(t0, t1);
-  float enter = max(max(tn.x, tn.y), max(tn.z, q.t_min));
-  float leave = min(min(tf.x, tf.y), min(tf.z, t_max)) * 1.0000006;  // 1 + 2 gamma(5)
+  vec3 tn = sgb_fast_min(t0, t1);
+  vec3 tf = sgb_fast_max(t0, t1);
+  float enter = sgb_fast_max(sgb_fast_max(tn.x, tn.y), sgb_fast_max(tn.z, q.t_min));
+  float leave = sgb_fast_min(sgb_fast_min(tf.x, tf.y), sgb_fast_min(tf.z, t_max)) * 1.0000006;  // 1 + 2 gamma(5)
   t_enter = enter;
   return enter <= leave;
 }
@@ -142,103 +153,129 @@ BvhTriangle sgb_bvh_triangle(uint i) {
                      texelFetch(bvh_triangle_texels, b + 2));
 }
 
-// The traversal loop. Every iteration does one node step and one triangle test: lavapipe runs both
-// sides of every `if` and at least one iteration of every loop (NOTES.md, issue 7), so a loop over
-// a leaf's triangles inside the node loop cost two triangle tests per node step, mostly masked off.
-// Here a hit leaf waits in `cur` until the pending leaf [leaf_first, leaf_end) is done and then
-// becomes the pending leaf, whose triangles are tested one per iteration alongside the node steps.
-//
-// The stack: with full_stack false it lives in registers only (`top` and the 8 below it, shifted
-// on push and pop: a few selects, where shared memory costs a load or store lane by lane), and a
-// push onto a full stack sets `overflow` and ends the loop; with full_stack true the entries below
-// `top` go to shared memory (SGB_BVH_MAX_DEPTH). full_stack is a constant at every call, so the
-// other variant's code is folded away.
+// The traversal's state between steps. The stack: with full_stack false it lives in registers
+// only (`top` and up to 8 below it, shifted on push and pop: a few selects, where shared memory
+// costs a load or store lane by lane), and a push onto a full stack sets `overflow`; with
+// full_stack true the entries below `top` go to shared memory (SGB_BVH_MAX_DEPTH).
+struct SgbBvhWalk {
+  int sp;
+  uint top;
+  uvec4 below0, below1;  // the register stack under `top`, nearest first
+  int spilled;           // full_stack: entries in shared memory
+  uint cur;              // a child ref (inner node or leaf) to visit next, SGB_BVH_INVALID when none
+  uint leaf_first, leaf_end;  // the pending leaf's triangles still to test
+  bool overflow;
+};
+
+// A leaf in `cur` becomes the pending one once that is done, or joins it when its triangles
+// follow the pending ones (sibling leaves are stored one after the other).
+void sgb_bvh_take_leaf(inout SgbBvhWalk w) {
+  uint count = w.cur >> SGB_BVH_COUNT_SHIFT;
+  if (w.cur != SGB_BVH_INVALID && count > 0u) {
+    uint first = w.cur & SGB_BVH_INDEX_MASK;
+    bool idle = w.leaf_first >= w.leaf_end;
+    if (idle || first == w.leaf_end) {
+      w.leaf_first = idle ? first : w.leaf_first;
+      w.leaf_end = first + count;
+      w.cur = SGB_BVH_INVALID;
+    }
+  }
+}
+
+// One node step: take a waiting leaf, pop when there is nothing to visit, then visit an inner
+// node: the nearer child hit goes to `cur`, the farther one onto the stack.
+void sgb_bvh_step(SgbRayQuery q, SgbBvhGrid grid, float t_max, const bool full_stack, inout SgbBvhWalk w) {
+  sgb_bvh_take_leaf(w);
+  if (w.cur == SGB_BVH_INVALID && w.sp > 0) {
+    if (!full_stack || w.sp > w.spilled) {
+      w.cur = w.top;
+      if (!full_stack) {
+        w.top = w.below0.x;
+        w.below0 = uvec4(w.below0.yzw, w.below1.x);
+        w.below1 = uvec4(w.below1.yzw, 0u);
+      }
+    } else {
+      --w.spilled;
+      w.cur = sgb_bvh_stack[uint(w.spilled) * SGB_BVH_GROUP_SIZE + gl_LocalInvocationIndex];
+    }
+    --w.sp;
+  }
+  if (w.cur != SGB_BVH_INVALID && (w.cur >> SGB_BVH_COUNT_SHIFT) == 0u && !w.overflow) {
+    uvec4 cl = texelFetch(bvh_node_texels, SGB_BVH_HEADER_TEXELS + 2 * int(w.cur));
+    uvec4 cr = texelFetch(bvh_node_texels, SGB_BVH_HEADER_TEXELS + 2 * int(w.cur) + 1);
+    float t_left, t_right;
+    bool hit_left = sgb_ray_child_box(q, grid, cl, t_max, t_left) && cl.w != SGB_BVH_INVALID;
+    bool hit_right = sgb_ray_child_box(q, grid, cr, t_max, t_right) && cr.w != SGB_BVH_INVALID;
+    if (hit_left && hit_right) {
+      if (!full_stack && w.sp == SGB_BVH_STACK_REGISTERS) {
+        w.overflow = true;  // `cur` stays: the node is not visited
+      } else {
+        bool left_first = t_left <= t_right;
+        if (full_stack) {
+          if (w.sp > w.spilled) {
+            sgb_bvh_stack[uint(w.spilled) * SGB_BVH_GROUP_SIZE + gl_LocalInvocationIndex] = w.top;
+            ++w.spilled;
+          }
+        } else {
+          w.below1 = uvec4(w.below0.w, w.below1.xyz);
+          w.below0 = uvec4(w.top, w.below0.xyz);
+        }
+        w.top = left_first ? cr.w : cl.w;
+        ++w.sp;
+        w.cur = left_first ? cl.w : cr.w;
+      }
+    } else {
+      w.cur = hit_left ? cl.w : (hit_right ? cr.w : SGB_BVH_INVALID);
+    }
+  }
+}
+
+// The traversal loop. Every iteration does SGB_BVH_STEPS node steps and one triangle test:
+// lavapipe runs both sides of every `if` and at least one iteration of every loop (NOTES.md,
+// issue 7), so a loop over a leaf's triangles inside the node loop cost two triangle tests per
+// node step, mostly masked off. Here a hit leaf waits in `cur` until the pending leaf is done and
+// then becomes the pending leaf, whose triangles are tested one per iteration alongside the node
+// steps. full_stack is a constant at every call, so the other variant's code is folded away.
 uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore_triangle, bool any_hit,
                     const bool full_stack, out bool overflow) {
-  const int register_entries = SGB_BVH_STACK_REGISTERS;  // top + at most 8 below
-  int sp = 0;
-  uint top = 0u;
-  uvec4 below0 = uvec4(0u), below1 = uvec4(0u);  // the register stack under `top`, nearest first
-  int spilled = 0;                               // full_stack: entries in shared memory
-  uint cur = 0u;  // a child ref (inner node or leaf) to visit next, SGB_BVH_INVALID when none; the root is inner node 0
-  uint leaf_first = 0u, leaf_end = 0u;
+  SgbBvhWalk w;
+  w.sp = 0;
+  w.top = 0u;
+  w.below0 = uvec4(0u);
+  w.below1 = uvec4(0u);
+  w.spilled = 0;
+  w.cur = 0u;  // the root, inner node 0
+  w.leaf_first = 0u;
+  w.leaf_end = 0u;
+  w.overflow = false;
   uint hit_triangle = SGB_BVH_INVALID;
   hit_uv = vec2(0.0);
-  overflow = false;
   SgbBvhGrid grid = sgb_bvh_grid(q);
   while (true) {
     // One triangle of the pending leaf.
-    if (leaf_first < leaf_end) {
-      BvhTriangle tri = sgb_bvh_triangle(leaf_first);
+    if (w.leaf_first < w.leaf_end) {
+      BvhTriangle tri = sgb_bvh_triangle(w.leaf_first);
       uint id = floatBitsToUint(tri.v0.w);
       vec2 uv;
       if (id != ignore_triangle && sgb_ray_triangle(q, tri.v0.xyz, tri.v1.xyz, tri.v2.xyz, t_max, uv)) {
         hit_triangle = id;
         hit_uv = uv;
       }
-      ++leaf_first;
+      ++w.leaf_first;
     }
     if (any_hit && hit_triangle != SGB_BVH_INVALID) break;
-    // A leaf in `cur` becomes the pending one once that is done.
-    uint cur_count = cur >> SGB_BVH_COUNT_SHIFT;
-    if (cur != SGB_BVH_INVALID && cur_count > 0u) {
-      uint first = cur & SGB_BVH_INDEX_MASK;
-      bool idle = leaf_first >= leaf_end;
-      if (idle || first == leaf_end) {  // sibling leaves' triangles are contiguous
-        leaf_first = idle ? first : leaf_first;
-        leaf_end = first + cur_count;
-        cur = SGB_BVH_INVALID;
-      }
-    }
-    // Pop.
-    if (cur == SGB_BVH_INVALID) {
-      if (sp == 0) {
-        if (leaf_first >= leaf_end) break;
-      } else {
-        if (!full_stack || sp > spilled) {
-          cur = top;
-          if (!full_stack) {
-            top = below0.x;
-            below0 = uvec4(below0.yzw, below1.x);
-            below1 = uvec4(below1.yzw, 0u);
-          }
-        } else {
-          --spilled;
-          cur = sgb_bvh_stack[uint(spilled) * SGB_BVH_GROUP_SIZE + gl_LocalInvocationIndex];
-        }
-        --sp;
-      }
-    }
-    // One node step: the nearer child hit goes to `cur`, the farther one onto the stack.
-    if (cur != SGB_BVH_INVALID && (cur >> SGB_BVH_COUNT_SHIFT) == 0u) {
-      uvec4 cl = texelFetch(bvh_node_texels, SGB_BVH_HEADER_TEXELS + 2 * int(cur));
-      uvec4 cr = texelFetch(bvh_node_texels, SGB_BVH_HEADER_TEXELS + 2 * int(cur) + 1);
-      float t_left, t_right;
-      bool hit_left = sgb_ray_child_box(q, grid, cl, t_max, t_left) && cl.w != SGB_BVH_INVALID;
-      bool hit_right = sgb_ray_child_box(q, grid, cr, t_max, t_right) && cr.w != SGB_BVH_INVALID;
-      if (hit_left && hit_right) {
-        if (!full_stack && sp == register_entries) {
-          overflow = true;
-          break;
-        }
-        bool left_first = t_left <= t_right;
-        if (full_stack) {
-          if (sp > spilled) {
-            sgb_bvh_stack[uint(spilled) * SGB_BVH_GROUP_SIZE + gl_LocalInvocationIndex] = top;
-            ++spilled;
-          }
-        } else {
-          below1 = uvec4(below0.w, below1.xyz);
-          below0 = uvec4(top, below0.xyz);
-        }
-        top = left_first ? cr.w : cl.w;
-        ++sp;
-        cur = left_first ? cl.w : cr.w;
-      } else {
-        cur = hit_left ? cl.w : (hit_right ? cr.w : SGB_BVH_INVALID);
-      }
-    }
+    sgb_bvh_step(q, grid, t_max, full_stack, w);
+#if SGB_BVH_STEPS > 1
+    sgb_bvh_step(q, grid, t_max, full_stack, w);
+#endif
+#if SGB_BVH_STEPS > 2
+    sgb_bvh_step(q, grid, t_max, full_stack, w);
+#endif
+    sgb_bvh_take_leaf(w);
+    if (w.overflow) break;
+    if (w.cur == SGB_BVH_INVALID && w.sp == 0 && w.leaf_first >= w.leaf_end) break;
   }
+  overflow = w.overflow;
   return hit_triangle;
 }
 
