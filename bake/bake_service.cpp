@@ -189,11 +189,11 @@ BakeParameters bake_parameters(const Scene& scene, const BakeSettings& st, uint3
   return p;
 }
 
-const char* to_string(PcaPlacement placement) {
+const char* to_string(Placement placement) {
   switch (placement) {
-    case PcaPlacement::Auto: return "auto";
-    case PcaPlacement::Host: return "host";
-    case PcaPlacement::Device: return "device";
+    case Placement::Auto: return "auto";
+    case Placement::Host: return "host";
+    case Placement::Device: return "device";
   }
   return "?";
 }
@@ -236,16 +236,37 @@ void from_half(const uint16_t* in, std::span<float> out) {
   for (size_t i = 0; i < out.size(); ++i) out[i] = float_from_float16(in[i]);
 }
 
+// Whether the SSDF runs on the device (Placement, bake_service.h); throws InputError for a
+// placement on the device that cannot be.
+bool ssdf_on_device(const vk::Context* context, const BakeSettings& st) {
+  const bool device_bake = context != nullptr && st.use_device;
+  const bool fits = st.visibility_resolution <= SGB_BAKE_VISIBILITY_MAX_RESOLUTION;
+  if (st.ssdf == Placement::Device) {
+    if (!device_bake)
+      throw InputError("bake: the device SSDF runs in the compute bake's graph; it needs a Vulkan device (not --device embree)");
+    if (!fits)
+      throw InputError(fmt::format("bake: the device SSDF handles visibility maps up to {0}x{0}, asked for {1}x{1}; use the host SSDF",
+                                   SGB_BAKE_VISIBILITY_MAX_RESOLUTION, st.visibility_resolution));
+    return true;
+  }
+  return st.ssdf == Placement::Auto && device_bake && fits && context->device_info().type != VK_PHYSICAL_DEVICE_TYPE_CPU;
+}
+
 // Lazily builds what tracing needs (the device baker or the Embree scene) once per bake.
 class MapTracer {
  public:
   MapTracer(const Scene& scene, vk::Context* context, const BakeSettings& st)
-      : scene_(scene), context_(context), st_(st), device_(context != nullptr && st.use_device) {}
+      : scene_(scene),
+        context_(context),
+        st_(st),
+        device_(context != nullptr && st.use_device),
+        device_ssdf_(ssdf_on_device(context, st)) {}
   bool device() const { return device_; }
+  bool device_ssdf() const { return device_ssdf_; }
   uint64_t device_peak_bytes() const { return baker_ ? baker_->memory().peak_reserved_bytes : 0; }
   // Maps of vertices [first, first + count) into out (count x T floats) and their SSDF into
-  // ssdf (count x T_v): on the device in one graph (bake-maps, bake-visibility) when the device
-  // bakes and R_v fits its shared memory, else Embree and the host SSDF. Returns the rays traced
+  // ssdf (count x T_v): the maps on the device or with Embree, the SSDF in the same graph
+  // (bake-maps, bake-visibility) when device_ssdf(), else on the host. Returns the rays traced
   // and adds the SSDF's time to ssdf_ms.
   uint64_t trace(uint32_t first, uint32_t count, std::span<float> out, std::span<float> ssdf, double& ssdf_ms) {
     const uint32_t rv = st_.visibility_resolution;
@@ -254,12 +275,11 @@ class MapTracer {
         bvh_ = std::make_unique<Bvh>(build_bvh(scene_.positions, scene_.triangles));
         baker_ = std::make_unique<DeviceMapBaker>(*context_, scene_, *bvh_);
       }
-      const bool device_ssdf = rv <= SGB_BAKE_VISIBILITY_MAX_RESOLUTION;
       const DeviceMapBaker::Result res =
-          baker_->bake(st_.maps, first, count, out, st_.max_device_batch_bytes, device_ssdf ? rv : 0,
-                       device_ssdf ? ssdf : std::span<float>());
+          baker_->bake(st_.maps, first, count, out, st_.max_device_batch_bytes, device_ssdf_ ? rv : 0,
+                       device_ssdf_ ? ssdf : std::span<float>());
       ssdf_ms += res.visibility_gpu_ms;
-      if (!device_ssdf) host_ssdf(out, count, ssdf, ssdf_ms);
+      if (!device_ssdf_) host_ssdf(out, count, ssdf, ssdf_ms);
       return res.rays;
     }
     if (!embree_) {
@@ -282,6 +302,7 @@ class MapTracer {
   vk::Context* context_;
   const BakeSettings& st_;
   bool device_;
+  bool device_ssdf_;
   std::unique_ptr<Bvh> bvh_;
   std::unique_ptr<DeviceMapBaker> baker_;
   std::unique_ptr<EmbreeScene> embree_;
@@ -412,6 +433,7 @@ MapShard run_shard(const Scene& scene, vk::Context* context, const BakeSettings&
   shard.visibility.resize(size_t(count) * shard.visibility_texels);
   MapTracer tracer(scene, context, st);
   shard.device_bake = tracer.device();
+  shard.device_ssdf = tracer.device_ssdf();
   std::vector<float> staging(size_t(std::min(st.batch_vertices, count)) * shard.texels);
   uint32_t done = 0;
   if (progress) progress({BakeStage::Maps, 0, count, 0.0});
@@ -471,12 +493,13 @@ BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSetting
   out.vertices = vertices;
   out.texels = texels;
   const bool fits_device = std::max(st.terms, st.visibility_terms) <= uint32_t(SGB_PCA_MAX_BLOCK);
-  if (st.pca == PcaPlacement::Device && (!context || !fits_device))
+  ssdf_on_device(context, st);  // a bad placement fails here, before any work
+  if (st.pca == Placement::Device && (!context || !fits_device))
     throw InputError(context ? fmt::format("bake: the device PCA holds at most {} terms, asked for {}; use the host PCA",
                                            SGB_PCA_MAX_BLOCK, std::max(st.terms, st.visibility_terms))
                              : std::string("bake: the device PCA needs a Vulkan device (not --device embree)"));
-  out.device_pca = st.pca == PcaPlacement::Device ||
-                   (st.pca == PcaPlacement::Auto && context && st.use_device && fits_device &&
+  out.device_pca = st.pca == Placement::Device ||
+                   (st.pca == Placement::Auto && context && st.use_device && fits_device &&
                     context->device_info().type != VK_PHYSICAL_DEVICE_TYPE_CPU);
 
   // 1. Maps and visibility of every vertex into host memory: from shards where the cache has
@@ -489,6 +512,7 @@ BakeOutputs run_bake(const Scene& scene, vk::Context* context, const BakeSetting
   {
     MapTracer tracer(scene, context, st);
     out.device_bake = tracer.device();
+    out.device_ssdf = tracer.device_ssdf();
     std::vector<BakeCache::ShardEntry> entries;
     if (shards) entries = shards->list_shards(scene, st);
     uint32_t done = 0;

@@ -80,13 +80,19 @@ inline constexpr uint32_t kStatisticsVertices = 1024;
 // a distance).
 uint64_t geometry_hash(const Scene& scene);
 
-// Where the PCA runs. Auto: on the device when the compute bake runs on a GPU; on the host when
-// there is no context, the device is a CPU (lavapipe, where the host's blocked double kernels are
-// 4-6x faster: NOTES.md, issue 5) or the block (terms + oversampling) exceeds the device's 64
-// vectors. Device: on the device (the oversampling is cut to fit 64 vectors; more than 64 terms
-// is an InputError). Host and device give the same result to rounding (tests/gpu).
-enum class PcaPlacement : uint32_t { Auto, Host, Device };
-const char* to_string(PcaPlacement placement);
+// Where a stage after the maps runs.
+// The PCA: Auto runs it on the device when the compute bake runs on a GPU; on the host when there
+// is no context, the device is a CPU (lavapipe, where the host's blocked double kernels are 4-6x
+// faster: NOTES.md, issue 5) or the block (terms + oversampling) exceeds the device's 64 vectors.
+// Device: on the device (the oversampling is cut to fit 64 vectors; more than 64 terms is an
+// InputError). Host and device give the same result to rounding (tests/gpu).
+// The SSDF (visibility): Auto runs it on the device, in the maps' graph, when the compute bake runs
+// on a GPU and R_v fits the pass's shared memory; on the host otherwise (on lavapipe the host's
+// boundary-texel SSDF is ~16x faster than the pass, which reads shared memory lane by lane).
+// Device: in the maps' graph (R_v above SGB_BAKE_VISIBILITY_MAX_RESOLUTION, or no compute bake, is
+// an InputError). Both give the same values bit for bit (tests/gpu).
+enum class Placement : uint32_t { Auto, Host, Device };
+const char* to_string(Placement placement);
 
 struct BakeSettings {
   MapBakeSettings maps;              // resolution, distance scale and normal offset (0: the scene's defaults)
@@ -95,7 +101,8 @@ struct BakeSettings {
   uint32_t visibility_resolution = 0;  // R_v, dividing R; 0: min(32, R)
   uint32_t visibility_terms = 0;       // N_V; 0: min(32, R_v^2)
   bool use_device = true;            // with a context: the compute bake; without one Embree is used regardless
-  PcaPlacement pca = PcaPlacement::Auto;  // where the PCAs (distances, visibility) and coefficients run
+  Placement pca = Placement::Auto;   // where the PCAs (distances, visibility) and coefficients run
+  Placement ssdf = Placement::Auto;  // where the SSDF of the traced maps is computed
   uint32_t vertex_begin = 0;         // run_shard's range [vertex_begin, vertex_end); vertex_end 0: to the last
   uint32_t vertex_end = 0;           // vertex. run_bake always bakes every vertex and refuses a partial range
   uint32_t checkpoint_vertices = 0;  // > 0 (run_bake with a cache): store traced maps as checkpoint shards
@@ -195,6 +202,7 @@ struct BakeOutputs {
   bool pca_converged = false;
   bool device_bake = false;           // the traced maps came from the compute bake
   bool device_pca = false;            // the PCAs ran on the device
+  bool device_ssdf = false;           // the traced maps' SSDF ran on the device
   bool from_cache = false;
   uint32_t shard_vertices = 0;        // vertices read from shards in the cache instead of traced
   uint32_t shards_used = 0;
@@ -210,6 +218,7 @@ struct MapShard {
   uint64_t rays = 0;
   double maps_ms = 0.0, ssdf_ms = 0.0;
   bool device_bake = false;
+  bool device_ssdf = false;
   uint32_t vertex_count() const { return parameters.vertex_end - parameters.vertex_begin; }
 };
 

@@ -2,10 +2,11 @@
 //
 //   bake --scene <manifest.json> [--resolution R] [--terms N_D | --max-error E] [--cache DIR]
 //        [--vertices A:B] [--visibility-resolution R_v] [--visibility-terms N_V] [--checkpoint N]
-//        [--device auto|gpu|cpu|embree|<name>] [--pca auto|host|device] [--out FILE] [--f16]
+//        [--device auto|gpu|cpu|embree|<name>] [--pca auto|host|device] [--ssdf auto|host|device]
+//        [--out FILE] [--f16]
 //
 // --device auto bakes with compute shaders on a GPU and with Embree when the only Vulkan device is a
-// CPU (lavapipe), where Embree is 6-7x faster; --device cpu forces the compute bake on lavapipe.
+// CPU (lavapipe), where Embree is 4x faster; --device cpu forces the compute bake on lavapipe.
 //
 // Answers from the cache when it holds the bake (the summary says "from the cache"), else bakes
 // (maps and visibility, PCA, coefficients: bake/bake_service.h), stores the bake in the cache and,
@@ -91,6 +92,12 @@ int main(int argc, char** argv) {
                  "where the PCA runs: auto (the device on a GPU, the host on a CPU device or with embree), host, device")
       ->check(CLI::IsMember({"auto", "host", "device"}))
       ->capture_default_str();
+  std::string ssdf = "auto";
+  app.add_option("--ssdf", ssdf,
+                 "where the visibility's SSDF is computed: auto (in the compute bake's graph on a GPU, the host on a CPU "
+                 "device or with embree), host, device")
+      ->check(CLI::IsMember({"auto", "host", "device"}))
+      ->capture_default_str();
   app.add_option("--out,-o", out_path, "also write the bake file here");
   app.add_flag("--f16", f16, "store mean, eigenvectors and coefficients as float16");
   app.set_version_flag("--version", SGB_VERSION);
@@ -105,8 +112,11 @@ int main(int argc, char** argv) {
     settings.visibility_resolution = visibility_resolution;
     settings.visibility_terms = visibility_terms;
     settings.checkpoint_vertices = checkpoint;
-    settings.pca = pca == "host" ? bake::PcaPlacement::Host : pca == "device" ? bake::PcaPlacement::Device : bake::PcaPlacement::Auto;
-    if (settings.pca == bake::PcaPlacement::Device && device.device == "embree")
+    settings.pca = pca == "host" ? bake::Placement::Host : pca == "device" ? bake::Placement::Device : bake::Placement::Auto;
+    settings.ssdf = ssdf == "host" ? bake::Placement::Host : ssdf == "device" ? bake::Placement::Device : bake::Placement::Auto;
+    if (settings.ssdf == bake::Placement::Device && device.device == "embree")
+      throw InputError("--ssdf device needs a Vulkan device; --device embree has none (use --device cpu or gpu)");
+    if (settings.pca == bake::Placement::Device && device.device == "embree")
       throw InputError("--pca device needs a Vulkan device; --device embree has none (use --device cpu or gpu)");
     settings.use_device = device.device != "embree";
     if (!vertices.empty()) parse_vertex_range(vertices, settings.vertex_begin, settings.vertex_end);
@@ -189,9 +199,9 @@ int main(int argc, char** argv) {
                  r.shards_used ? fmt::format("; {} vertices read from {} shard{}", r.shard_vertices, r.shards_used,
                                              r.shards_used == 1 ? "" : "s")
                                : "");
-      fmt::print("  {:<14} {:10.1f} ms  ({} rays, {:.2f} Mrays/s; SSDF {:.1f} ms of it; maps buffer {})\n", "maps",
-                 r.times.maps_ms, r.rays, r.times.maps_ms > 0 ? double(r.rays) / (r.times.maps_ms * 1e3) : 0.0,
-                 r.times.ssdf_ms, format_bytes(r.maps_peak_bytes));
+      fmt::print("  {:<14} {:10.1f} ms  ({} rays, {:.2f} Mrays/s; SSDF {:.1f} ms of it, on the {}; maps buffer {})\n",
+                 "maps", r.times.maps_ms, r.rays, r.times.maps_ms > 0 ? double(r.rays) / (r.times.maps_ms * 1e3) : 0.0,
+                 r.times.ssdf_ms, r.device_ssdf ? "device" : "host", format_bytes(r.maps_peak_bytes));
       fmt::print("  {:<14} {:10.1f} ms  ({} iterations, {}, on the {})\n", "pca", r.times.pca_ms, r.pca_iterations,
                  r.pca_converged ? "converged" : "NOT converged: stopped at the iteration limit",
                  r.device_pca ? "device" : "host");

@@ -13,6 +13,7 @@
 #include <fmt/format.h>
 
 #include "bake/bake_service.h"
+#include "core/error.h"
 #include "gpu_test_support.h"
 
 using namespace sgb;
@@ -28,6 +29,8 @@ TEST_F(BakeServiceGpuTest, DeviceBakeMatchesTheEmbreeBakeAndSharesTheCache) {
   st.batch_vertices = 512;
   const bake::BakeOutputs device = bake::run_bake(scene, context.get(), st);
   EXPECT_TRUE(device.device_bake);
+  const bool gpu = context->device_info().type != VK_PHYSICAL_DEVICE_TYPE_CPU;
+  EXPECT_EQ(device.device_ssdf, gpu) << "the SSDF's auto placement: the device on a GPU, the host on lavapipe";
   st.use_device = false;
   const bake::BakeOutputs cpu = bake::run_bake(scene, context.get(), st);
   EXPECT_FALSE(cpu.device_bake);
@@ -44,7 +47,7 @@ TEST_F(BakeServiceGpuTest, DeviceBakeMatchesTheEmbreeBakeAndSharesTheCache) {
 
   // The PCA on the device against the host's, on the same (Embree) maps: eigenvalues, the
   // subspace (through the reconstruction) and the visibility's.
-  st.pca = bake::PcaPlacement::Device;
+  st.pca = bake::Placement::Device;
   const bake::BakeOutputs dpca = bake::run_bake(scene, context.get(), st);
   EXPECT_TRUE(dpca.device_pca);
   EXPECT_FALSE(cpu.device_pca);
@@ -65,7 +68,7 @@ TEST_F(BakeServiceGpuTest, DeviceBakeMatchesTheEmbreeBakeAndSharesTheCache) {
       worst = std::max(worst, std::abs(a - b));
     }
   EXPECT_LT(worst, 1e-4) << "the two reconstructions of the same maps";
-  st.pca = bake::PcaPlacement::Auto;
+  st.pca = bake::Placement::Auto;
 
   // The visibility: the device's SSDF (bake-visibility chained after bake-maps) against the host's
   // SSDF of the Embree maps; they differ only where a map texel's hit/miss class differs.
@@ -74,10 +77,15 @@ TEST_F(BakeServiceGpuTest, DeviceBakeMatchesTheEmbreeBakeAndSharesTheCache) {
   shard.vertex_begin = 0;
   shard.vertex_end = 256;
   shard.use_device = true;
+  shard.ssdf = bake::Placement::Device;
   const bake::MapShard dev = bake::run_shard(scene, context.get(), shard);
   EXPECT_TRUE(dev.device_bake);
+  EXPECT_TRUE(dev.device_ssdf);
   shard.use_device = false;
+  EXPECT_THROW(bake::run_shard(scene, context.get(), shard), InputError) << "the device SSDF without the compute bake";
+  shard.ssdf = bake::Placement::Auto;
   const bake::MapShard host = bake::run_shard(scene, context.get(), shard);
+  EXPECT_FALSE(host.device_ssdf);
   ASSERT_EQ(dev.visibility.size(), host.visibility.size());
   ASSERT_EQ(dev.visibility.size(), 256u * 32u * 32u);
   size_t differ = 0;

@@ -786,6 +786,8 @@ TEST(BakeTool, BadInputExitsWith2AndWritesNothing) {
       {scene + " --resolution 4 --visibility-resolution 3" + tail, "visibility resolution 3 does not divide"},
       {scene + " --resolution 4 --terms 4 --vertices 0:10" + tail, "--out with --vertices"},
       {scene + " --resolution 4 --terms 4 --pca device" + tail, "--pca device needs a Vulkan device"},
+      {scene + " --resolution 4 --terms 4 --ssdf device" + tail, "--ssdf device needs a Vulkan device"},
+      {scene + " --resolution 4 --terms 4 --ssdf gpu" + tail, "--ssdf"},
   };
   for (const Case& c : cases) {
     ToolRun r = run(kBake + c.args);
