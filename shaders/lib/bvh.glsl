@@ -265,11 +265,13 @@ uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint igno
     }
     if (any_hit && hit_triangle != SGB_BVH_INVALID) break;
     sgb_bvh_step(q, grid, t_max, full_stack, w);
+    // The full-stack loop runs one masked iteration for rays that never overflow: one step keeps
+    // it short.
 #if SGB_BVH_STEPS > 1
-    sgb_bvh_step(q, grid, t_max, full_stack, w);
+    if (!full_stack) sgb_bvh_step(q, grid, t_max, full_stack, w);
 #endif
 #if SGB_BVH_STEPS > 2
-    sgb_bvh_step(q, grid, t_max, full_stack, w);
+    if (!full_stack) sgb_bvh_step(q, grid, t_max, full_stack, w);
 #endif
     sgb_bvh_take_leaf(w);
     if (w.overflow) break;
