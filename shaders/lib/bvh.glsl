@@ -1,18 +1,18 @@
 // BVH traversal (layout: shared/bvh.h). The including shader declares, before including this file,
 //   uniform usamplerBuffer bvh_node_texels;  uniform samplerBuffer bvh_triangle_texels;
-// and defines SGB_BVH_GROUP_SIZE (invocations per work group). No recursion: an explicit stack of
-// SGB_BVH_MAX_DEPTH entries per invocation, in shared memory: lavapipe spills a private array that
-// is indexed dynamically, and a shared one made the traversal 1.5x faster (measured on the paper
-// scene, bench_rays); keeping the top entry in a register gained another ~10%.
+// and defines SGB_BVH_GROUP_SIZE (invocations per work group). No recursion: one loop of node steps
+// and triangle tests (sgb_trace_loop) with the stack in registers, and SGB_BVH_MAX_DEPTH entries
+// per invocation of shared memory for the rare ray that needs a deeper stack (sgb_trace). Why it
+// is built this way for lavapipe, and what was measured: NOTES.md, "the BVH traversal on lavapipe".
 //
 // Robustness:
 // - Triangles: the watertight test of Woop, Benthin and Wald (JCGT 2013): vertices are sheared into
 //   the ray's space (largest direction axis as z), and the 2D edge functions are computed `precise`
 //   (no FMA contraction), so an edge shared by two triangles gives exactly opposite values in both:
 //   a ray through an edge or a vertex hits at least one of its triangles. Both faces count.
-// - Boxes: the slab test with the far distance scaled by 1 + 2 gamma(3) (Ize, JCGT 2013), so that
-//   rounding never culls a box the ray touches; zero direction components are replaced by tiny ones
-//   of the same sign instead of producing NaN from 0 * inf.
+// - Boxes: the slab test with the far distance scaled up (Ize, JCGT 2013; sgb_ray_child_box), so
+//   that rounding never culls a box the ray touches; zero direction components are replaced by tiny
+//   ones of the same sign instead of producing NaN from 0 * inf.
 // - Rays that start on a surface: the caller offsets the origin (sgb_offset_ray_origin) and may name
 //   the triangle it starts on (ignore_triangle), which is then never reported.
 #ifndef SGB_LIB_BVH_GLSL
