@@ -376,6 +376,90 @@ TEST_F(BvhTraversalTest, FullStackPathAgreesWithEmbree) {
   check_any("any-hit random, full-stack path", raysets::random_rays(lo(), hi(), 65536, 13));
 }
 
+// Scenes the paper scene does not have: none, one and three triangles (the root is a leaf, or has
+// leaves for children), and a row of 2,048 quads along x that rays cross end to end, so that the
+// ordered traversal pushes a far child at nearly every level of an 11-level tree: deeper than the
+// register stack (SGB_BVH_REGISTER_ENTRIES). Each against Embree ray by ray, with the register stack
+// at its size and at one entry; every quad is at its own x, so there are no ties. With the full-stack
+// retrace disabled the row fails at both sizes (its rays overflow 9 entries) and the three triangles
+// at one entry.
+class BvhTraversalSmallScenesTest : public test::GpuTest {};
+
+TEST_F(BvhTraversalSmallScenesTest, TinyScenesAndDeepStacksAgreeWithEmbree) {
+  struct Case {
+    std::string name;
+    std::vector<glm::vec3> positions;
+    std::vector<glm::uvec3> triangles;
+  };
+  std::vector<Case> cases;
+  cases.push_back({"no triangles", {glm::vec3(0.0f), glm::vec3(1.0f)}, {}});
+  cases.push_back({"one triangle", {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}, {{0, 1, 2}}});
+  cases.push_back({"three triangles",
+                   {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {1, 0, 1}, {0, 1, 1}, {0, 0, 2}, {1, 0, 2}, {0, 1, 2}},
+                   {{0, 1, 2}, {3, 4, 5}, {6, 7, 8}}});
+  Case row{"a row of 2048 quads", {}, {}};
+  for (uint32_t i = 0; i < 2048; ++i) {
+    const float x = float(i) * 0.01f;
+    const uint32_t b = uint32_t(row.positions.size());
+    row.positions.insert(row.positions.end(), {{x, -1, -1}, {x, 1, -1}, {x, 1, 1}, {x, -1, 1}});
+    row.triangles.push_back({b, b + 1, b + 2});
+    row.triangles.push_back({b, b + 2, b + 3});
+  }
+  cases.push_back(row);
+
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<float> u(-0.9f, 0.9f);
+  for (const Case& c : cases) {
+    const Bvh bvh = build_bvh(c.positions, c.triangles);
+    const EmbreeScene embree(c.positions, c.triangles);
+    // Rays along +x and -x through the quads' interiors (the row is crossed end to end), and rays
+    // from 3 units away at random points of random triangles (of the two points below when there
+    // are none: those rays miss).
+    std::vector<gpu::Ray> rays;
+    for (uint32_t i = 0; i < 4096; ++i) {
+      const float sign = i % 2 ? -1.0f : 1.0f;
+      const glm::vec3 o(sign > 0 ? -1.0f : 21.5f, u(rng), u(rng));
+      const glm::vec3 d = glm::normalize(glm::vec3(sign, 0.01f * u(rng), 0.01f * u(rng)));
+      rays.push_back(gpu::Ray{glm::vec4(o, 0.0f), glm::vec4(d, kInf)});
+    }
+    std::uniform_real_distribution<float> unit(0.0f, 1.0f);
+    for (uint32_t i = 0; i < 4096; ++i) {
+      glm::vec3 target = c.positions[i % c.positions.size()];
+      if (!c.triangles.empty()) {
+        const glm::uvec3 t = c.triangles[i % c.triangles.size()];
+        float b1 = unit(rng), b2 = unit(rng);
+        if (b1 + b2 > 1.0f) b1 = 1.0f - b1, b2 = 1.0f - b2;
+        target = (1.0f - b1 - b2) * c.positions[t.x] + b1 * c.positions[t.y] + b2 * c.positions[t.z];
+      }
+      const glm::vec3 away = glm::normalize(glm::vec3(u(rng), u(rng), u(rng)) + glm::vec3(0.0f, 0.0f, 1e-3f));
+      rays.push_back(gpu::Ray{glm::vec4(target + 3.0f * away, 0.0f), glm::vec4(-away, kInf)});
+    }
+    std::vector<gpu::RayHit> reference(rays.size());
+    embree.intersect(rays, reference);
+    uint64_t hits = 0;
+    for (const gpu::RayHit& h : reference) hits += h.triangle != SGB_BVH_INVALID;
+    if (!c.triangles.empty()) {
+      EXPECT_GT(hits, rays.size() / 4) << c.name << ": too few hits to tell anything";
+    }
+    for (const uint32_t entries : {uint32_t(SGB_BVH_REGISTER_ENTRIES), 1u}) {
+      RayCaster caster(*context, bvh);
+      caster.register_stack_entries = entries;
+      const RayCaster::Result r = caster.trace(rays);
+      uint64_t wrong = 0;
+      std::string first;
+      for (size_t i = 0; i < rays.size(); ++i) {
+        const gpu::RayHit& a = r.hits[i];
+        const gpu::RayHit& b = reference[i];
+        const bool same = a.triangle == b.triangle &&
+                          (b.triangle == SGB_BVH_INVALID || std::abs(a.t - b.t) <= 1e-5f * std::max(1.0f, b.t));
+        if (!same && wrong++ == 0)
+          first = fmt::format("ray {}: compute triangle {} t {}, Embree triangle {} t {}", i, a.triangle, a.t, b.triangle, b.t);
+      }
+      EXPECT_EQ(wrong, 0u) << c.name << ", " << entries << " register entries; first: " << first;
+    }
+  }
+}
+
 // ---- Any hit against rtcOccluded1 -------------------------------------------------------------
 
 TEST_F(BvhTraversalTest, AnyHitSurfaceHemisphereRays) {
