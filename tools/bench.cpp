@@ -158,12 +158,6 @@ struct Result {
   EqualError eq;
 };
 
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
 // Writes to a temporary name beside `path`, then renames: a reader never sees half a file.
 void write_atomic(const fs::path& path, const std::string& content) {
   const fs::path tmp = path.string() + ".tmp";
@@ -437,7 +431,7 @@ int main(int argc, char** argv) {
       }
       Result r;
       r.setting = s;
-      r.frame_median_ms = median(times);
+      r.frame_median_ms = tools::median(times);
       r.frame_min_ms = *std::min_element(times.begin(), times.end());
       const ImageF image = tools::rgb_of(*last.radiance);
       r.surfaces = compare_images(image, truth.radiance, &truth.coverage);

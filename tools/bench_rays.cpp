@@ -19,15 +19,6 @@
 
 using namespace sgb;
 
-namespace {
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0.0 : (v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]));
-}
-
-}  // namespace
-
 int main(int argc, char** argv) {
   CLI::App app{"sgbounce ray benchmark: compute BVH traversal against Embree on the same rays", "bench_rays"};
   std::string mesh = std::string(SGB_SCENES_DIR) + "/paper_scene.glb";
@@ -101,16 +92,16 @@ int main(int argc, char** argv) {
         embree_ms.push_back(embree.intersect(rays, reference, threads));
       }
       const RayComparison cmp = compare_hits(reference, r.hits);
-      const double compute = double(rays.size()) / (median(gpu_ms) * 1e3);
-      const double cpu = double(rays.size()) / (median(embree_ms) * 1e3);
+      const double compute = double(rays.size()) / (tools::median(gpu_ms) * 1e3);
+      const double cpu = double(rays.size()) / (tools::median(embree_ms) * 1e3);
       fmt::print("{:<28} {:>9} {:>14.2f} {:>14.2f} {:>8.2f}  {:.4f}% hit/miss, {:.4f}% same triangle\n", name, rays.size(),
                  compute, cpu, compute / cpu, 100.0 * cmp.agreement(), 100.0 * cmp.triangle_agreement());
       results.push_back({{"ray_set", name},
                          {"rays", rays.size()},
                          {"compute_mrays_per_s", compute},
                          {"embree_mrays_per_s", cpu},
-                         {"compute_ms_median", median(gpu_ms)},
-                         {"embree_ms_median", median(embree_ms)},
+                         {"compute_ms_median", tools::median(gpu_ms)},
+                         {"embree_ms_median", tools::median(embree_ms)},
                          {"agreement", cmp.agreement()},
                          {"triangle_agreement", cmp.triangle_agreement()}});
     };

@@ -30,9 +30,9 @@ struct Stats {
 Stats stats_of(std::vector<double> v) {
   Stats s;
   if (v.empty()) return s;
+  s.median = tools::median(v);
   std::sort(v.begin(), v.end());
   size_t n = v.size();
-  s.median = n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
   // Nearest rank: the smallest value with at least 95% of the frames at or below it.
   s.p95 = v[size_t(std::ceil(0.95 * double(n))) - 1];
   s.min = v.front();

@@ -2,9 +2,11 @@
 // What the tools share: device flags, the error-to-exit-code policy, scene loading.
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <functional>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "frame/frame.h"
 #include "scene/manifest.h"
@@ -38,6 +40,14 @@ struct LoadedScene {
 };
 LoadedScene load_scene_and_environment(const std::string& scene_path, uint32_t width, uint32_t height,
                                        const std::string& environment = {});
+// The median (the mean of the middle two for an even count); 0 for none.
+inline double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
 // Adds --environment (an .hdr or .exr map that replaces the manifest's).
 inline void add_environment_flag(CLI::App& app, std::string& environment) {
   app.add_option("--environment,--env", environment, "environment map (.hdr, .exr) instead of the manifest's");

@@ -123,21 +123,20 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
     BufferHandle lobes = b.read(in.lobes, Access::UniformRead);
     b.read(in.table, Access::SampledRead);
     b.read(in.cosine_lut, Access::SampledRead);
-    ImageHandle mask =
-        traced ? b.read(sun_mask)
-               : b.write(b.create("sun-shadow-mask", ImageDesc{1, 1, ImageFormat::R32UI}), Access::StorageReadWrite);
+    // An image the variant compiled for these parameters never touches (the sun mask without
+    // traced lobes, the layers, the gather's lookup) is a 1x1 stand-in, bound for the layout's sake.
+    const auto sized = [&](bool used, ImageFormat format) {
+      return used ? ImageDesc{p.width, p.height, format} : ImageDesc{1, 1, format};
+    };
+    ImageHandle mask = traced ? b.read(sun_mask)
+                              : b.write(b.create("sun-shadow-mask", sized(false, ImageFormat::R32UI)), Access::StorageReadWrite);
     ImageHandle position = b.read(in.position), normal = b.read(in.normal), geometric = b.read(in.geometric),
                 bary = b.read(in.barycentrics), background = b.read(in.background);
-    const ImageDesc desc{p.width, p.height, ImageFormat::RGBA32F};
-    const ImageDesc layer_desc = p.layers ? desc : ImageDesc{1, 1, ImageFormat::RGBA32F};
-    out.diffuse = b.write(b.create("direct-diffuse", layer_desc));
-    out.spec_lobe = b.write(b.create("direct-spec-lobe", layer_desc));
-    out.spec_color = b.write(b.create("direct-spec-color", layer_desc));
-    out.total = b.write(b.create("direct-radiance", desc));
-    // Without the indirect gather, a 1x1 stand-in that the compiled shader never stores to.
-    const ImageHandle lookup =
-        b.write(b.create("indirect-lookup", p.lookup ? ImageDesc{p.width, p.height, ImageFormat::RGBA32UI}
-                                                      : ImageDesc{1, 1, ImageFormat::RGBA32UI}));
+    out.diffuse = b.write(b.create("direct-diffuse", sized(p.layers, ImageFormat::RGBA32F)));
+    out.spec_lobe = b.write(b.create("direct-spec-lobe", sized(p.layers, ImageFormat::RGBA32F)));
+    out.spec_color = b.write(b.create("direct-spec-color", sized(p.layers, ImageFormat::RGBA32F)));
+    out.total = b.write(b.create("direct-radiance", sized(true, ImageFormat::RGBA32F)));
+    const ImageHandle lookup = b.write(b.create("indirect-lookup", sized(p.lookup, ImageFormat::RGBA32UI)));
     if (p.lookup) out.lookup = lookup;
     return [=, o = out, lookup = lookup, table = in.table_texels, lut = in.cosine_lut_texels, scene = in.scene](PassContext& ctx) {
       static const vk::BindingDecl bindings[] = {

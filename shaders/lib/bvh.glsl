@@ -24,9 +24,6 @@
 #ifndef SGB_BVH_STACK_REGISTERS
 #define SGB_BVH_STACK_REGISTERS SGB_BVH_REGISTER_ENTRIES
 #endif
-#ifndef SGB_BVH_STEPS
-#define SGB_BVH_STEPS 2
-#endif
 
 // Entry k of invocation i at [k * group size + i]: neighbouring invocations touch neighbouring words.
 shared uint sgb_bvh_stack[SGB_BVH_MAX_DEPTH * SGB_BVH_GROUP_SIZE];
@@ -107,11 +104,6 @@ bool sgb_ray_triangle(SgbRayQuery q, vec3 v0, vec3 v1, vec3 v2, inout float t_ma
   return true;
 }
 
-// The child boxes' grid seen from the ray: a grid coordinate q along axis a is crossed at
-// t = q * scale_t[a] + origin_t[a], one fused multiply-add instead of decoding the box and then
-// subtracting the origin and scaling. Rounding: t is off by at most a few ulps of |t| (covered by
-// the far distance's 1 + 2 gamma(5), after Ize, JCGT 2013) plus a few ulps of the box's own extent,
-// far less than the extra grid step by which the builder rounds every box outwards.
 // min and max as selects: GLSL's min and max return the operand that is not NaN, which lavapipe
 // builds from a compare and a blend around each vminps/vmaxps; a select on `<` is one vminps.
 // The box test's operands are never NaN (no 0 * inf: see sgb_make_ray_query).
@@ -120,6 +112,11 @@ float sgb_fast_max(float a, float b) { return a > b ? a : b; }
 vec3 sgb_fast_min(vec3 a, vec3 b) { return mix(b, a, lessThan(a, b)); }
 vec3 sgb_fast_max(vec3 a, vec3 b) { return mix(b, a, greaterThan(a, b)); }
 
+// The child boxes' grid seen from the ray: a grid coordinate q along axis a is crossed at
+// t = q * scale_t[a] + origin_t[a], one fused multiply-add instead of decoding the box and then
+// subtracting the origin and scaling. Rounding: t is off by at most a few ulps of |t| (covered by
+// the far distance's 1 + 2 gamma(5), after Ize, JCGT 2013) plus a few ulps of the box's own extent,
+// far less than the extra grid step by which the builder rounds every box outwards.
 struct SgbBvhGrid {
   vec3 scale_t;
   vec3 origin_t;
@@ -230,7 +227,7 @@ void sgb_bvh_step(SgbRayQuery q, SgbBvhGrid grid, float t_max, const bool full_s
   }
 }
 
-// The traversal loop. Every iteration does SGB_BVH_STEPS node steps and one triangle test:
+// The traversal loop. Every iteration does two node steps and one triangle test:
 // lavapipe runs both sides of every `if` and at least one iteration of every loop (NOTES.md,
 // issue 7), so a loop over a leaf's triangles inside the node loop cost two triangle tests per
 // node step, mostly masked off. Here a hit leaf waits in `cur` until the pending leaf is done and
@@ -265,14 +262,9 @@ uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint igno
     }
     if (any_hit && hit_triangle != SGB_BVH_INVALID) break;
     sgb_bvh_step(q, grid, t_max, full_stack, w);
-    // The full-stack loop runs one masked iteration for rays that never overflow: one step keeps
-    // it short.
-#if SGB_BVH_STEPS > 1
+    // A second step (three were slower: more rays wait on their pending leaf). The full-stack loop
+    // runs one masked iteration for rays that never overflow: one step keeps it short.
     if (!full_stack) sgb_bvh_step(q, grid, t_max, full_stack, w);
-#endif
-#if SGB_BVH_STEPS > 2
-    if (!full_stack) sgb_bvh_step(q, grid, t_max, full_stack, w);
-#endif
     sgb_bvh_take_leaf(w);
     if (w.overflow) break;
     if (w.cur == SGB_BVH_INVALID && w.sp == 0 && w.leaf_first >= w.leaf_end) break;
