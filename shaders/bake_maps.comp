@@ -35,7 +35,7 @@ void main() {
   SgbRayQuery q = sgb_make_ray_query(origin, d, 0.0);
   float t = inside ? 1.0 / 0.0 : 0.0;
   vec2 uv;
-  uint tri = sgb_trace(q, t, uv, SGB_BVH_INVALID, false);
+  uint tri = sgb_trace_ex(q, t, uv, SGB_BVH_INVALID, false, true);  // all of a group's rays start at one vertex
   if (!inside) return;
   uint texels = params.resolution * params.resolution;
   maps[row * texels + j * params.resolution + i] =

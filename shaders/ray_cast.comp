@@ -15,6 +15,8 @@ layout(push_constant, std430) uniform Params { RayCastParams params; };
 
 // The register stack's size (tests lower it to exercise the full-stack path).
 layout(constant_id = 0) const int kStackRegisters = SGB_BVH_REGISTER_ENTRIES;
+// sgb_trace_ex's descend_to_origin (tests trace with and without).
+layout(constant_id = 1) const bool kDescendToOrigin = false;
 #define SGB_BVH_STACK_REGISTERS kStackRegisters
 #define SGB_BVH_GROUP_SIZE SGB_RAY_CAST_GROUP
 #include "lib/bvh.glsl"
@@ -28,6 +30,6 @@ void main() {
   float t = ray.direction_tmax.w;
   vec2 uv;
   bool any_hit = params.mode == SGB_RAY_CAST_ANY;
-  uint tri = sgb_trace(q, t, uv, params.ignore_triangle, any_hit);
+  uint tri = sgb_trace_ex(q, t, uv, params.ignore_triangle, any_hit, kDescendToOrigin);
   hits[i] = RayHit(t, uv.x, uv.y, tri);
 }

@@ -29,7 +29,8 @@ RayCaster::Result RayCaster::trace(std::span<const gpu::Ray> rays, passes::RayQu
   BufferHandle src = g.import("rays-staging", BufferDesc{bytes, true}, &staging_physical, Access::HostWrite);
   BufferHandle ray_buffer = passes::add_upload_pass(g, "upload-rays", src, "rays");
   BufferHandle hits = passes::add_ray_cast_pass(g, bvh_.import(g), ray_buffer,
-                                                {uint32_t(rays.size()), query, ignore_triangle, register_stack_entries});
+                                                {uint32_t(rays.size()), query, ignore_triangle, register_stack_entries,
+                                                 descend_to_origin});
   BufferHandle readback = passes::add_buffer_readback_pass(g, "readback-hits", hits);
   ExecutionReport report = executor_.execute(g);
   for (const PassTiming& t : report.passes)

@@ -28,6 +28,8 @@ class RayCaster {
 
   // passes::RayCastParams::register_stack_entries for the traces that follow (tests).
   uint32_t register_stack_entries = SGB_BVH_REGISTER_ENTRIES;
+  // passes::RayCastParams::descend_to_origin for the traces that follow.
+  bool descend_to_origin = false;
 
  private:
   vk::Context& context_;

@@ -27,7 +27,8 @@ BufferHandle add_ray_cast_pass(Graph& g, const BvhBuffers& bvh, BufferHandle ray
           {SGB_RAY_CAST_BINDING_RAYS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
           {SGB_RAY_CAST_BINDING_HITS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
       };
-      const uint32_t spec[] = {std::clamp(p.register_stack_entries, 1u, uint32_t(SGB_BVH_REGISTER_ENTRIES))};
+      const uint32_t spec[] = {std::clamp(p.register_stack_entries, 1u, uint32_t(SGB_BVH_REGISTER_ENTRIES)),
+                               p.descend_to_origin ? 1u : 0u};
       vk::ComputePipeline& pipeline = ctx.pipeline("ray_cast", bindings, sizeof(gpu::RayCastParams), spec);
       ctx.bind(pipeline, vk::DescriptorWriter()
                              .uniform_texel_buffer(SGB_RAY_CAST_BINDING_NODES, node_view)

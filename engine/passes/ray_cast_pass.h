@@ -19,6 +19,9 @@ struct RayCastParams {
   // Stack entries the traversal keeps in registers, 1 to SGB_BVH_REGISTER_ENTRIES; a ray that
   // needs more is traced again with the full stack. Lowered only by tests, to exercise that path.
   uint32_t register_stack_entries = SGB_BVH_REGISTER_ENTRIES;
+  // The traversal's first steps down to the ray's origin in a loop of their own (lib/bvh.glsl,
+  // sgb_bvh_descend), as the bake's rays are traced; the hits are the same either way.
+  bool descend_to_origin = false;
 };
 
 // Returns "ray-hits" (ray_count * 16 bytes).

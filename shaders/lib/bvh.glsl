@@ -120,6 +120,7 @@ vec3 sgb_fast_max(vec3 a, vec3 b) { return mix(b, a, greaterThan(a, b)); }
 struct SgbBvhGrid {
   vec3 scale_t;
   vec3 origin_t;
+  vec3 ray_origin;  // the ray's origin in grid units (sgb_bvh_descend)
 };
 
 SgbBvhGrid sgb_bvh_grid(SgbRayQuery q) {
@@ -128,6 +129,7 @@ SgbBvhGrid sgb_bvh_grid(SgbRayQuery q) {
   SgbBvhGrid g;
   g.scale_t = scale * q.inv_direction;
   g.origin_t = (origin - q.origin) * q.inv_direction;
+  g.ray_origin = (q.origin - origin) / scale;
   return g;
 }
 
@@ -227,6 +229,45 @@ void sgb_bvh_step(SgbRayQuery q, SgbBvhGrid grid, float t_max, const bool full_s
   }
 }
 
+// True when a child's box (grid units) holds the point p (grid units).
+bool sgb_child_contains(uvec4 c, vec3 p) {
+  vec3 lo = vec3(uvec3(c.x & 0xFFFFu, c.x >> 16, c.y & 0xFFFFu));
+  vec3 hi = vec3(uvec3(c.y >> 16, c.z & 0xFFFFu, c.z >> 16));
+  return all(greaterThanEqual(p, lo)) && all(lessThanEqual(p, hi)) && c.w != SGB_BVH_INVALID;
+}
+
+// The first node steps of a ray that starts inside the scene, in a loop of their own. From the
+// root down to the deepest box holding the ray's origin, the traversal always takes the child that
+// holds the origin (the ray enters it at t = 0, the nearest possible) and pushes its sibling when
+// the ray hits that; none of these steps has a leaf to test, yet in the main loop each would carry
+// a masked triangle test and share an iteration. Here a step is two fetches, the containment
+// tests and one box test. The order of visits is the main loop's, so results are the same. The
+// containment depends on the origin only, so rays that share one (a bake vertex's, the camera's)
+// run the loop in step. It stops at a node where no child holds the origin (visited next by the
+// main loop), at a leaf, or on a stack overflow.
+void sgb_bvh_descend(SgbRayQuery q, SgbBvhGrid grid, float t_max, inout SgbBvhWalk w) {
+  while (w.cur != SGB_BVH_INVALID && (w.cur >> SGB_BVH_COUNT_SHIFT) == 0u) {
+    uvec4 cl = texelFetch(bvh_node_texels, SGB_BVH_HEADER_TEXELS + 2 * int(w.cur));
+    uvec4 cr = texelFetch(bvh_node_texels, SGB_BVH_HEADER_TEXELS + 2 * int(w.cur) + 1);
+    bool in_left = sgb_child_contains(cl, grid.ray_origin);
+    bool in_right = sgb_child_contains(cr, grid.ray_origin);
+    if (!in_left && !in_right) break;
+    uvec4 other = in_left ? cr : cl;
+    float t_other;
+    if (other.w != SGB_BVH_INVALID && sgb_ray_child_box(q, grid, other, t_max, t_other)) {
+      if (w.sp == SGB_BVH_STACK_REGISTERS) {
+        w.overflow = true;
+        break;
+      }
+      w.below1 = uvec4(w.below0.w, w.below1.xyz);
+      w.below0 = uvec4(w.top, w.below0.xyz);
+      w.top = other.w;
+      ++w.sp;
+    }
+    w.cur = in_left ? cl.w : cr.w;
+  }
+}
+
 // The traversal loop. Every iteration does two node steps and one triangle test:
 // lavapipe runs both sides of every `if` and at least one iteration of every loop (NOTES.md,
 // issue 7), so a loop over a leaf's triangles inside the node loop cost two triangle tests per
@@ -234,7 +275,7 @@ void sgb_bvh_step(SgbRayQuery q, SgbBvhGrid grid, float t_max, const bool full_s
 // then becomes the pending leaf, whose triangles are tested one per iteration alongside the node
 // steps. full_stack is a constant at every call, so the other variant's code is folded away.
 uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore_triangle, bool any_hit,
-                    const bool full_stack, out bool overflow) {
+                    bool descend_to_origin, const bool full_stack, out bool overflow) {
   SgbBvhWalk w;
   w.sp = 0;
   w.top = 0u;
@@ -248,6 +289,7 @@ uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint igno
   uint hit_triangle = SGB_BVH_INVALID;
   hit_uv = vec2(0.0);
   SgbBvhGrid grid = sgb_bvh_grid(q);
+  if (!full_stack && descend_to_origin) sgb_bvh_descend(q, grid, t_max, w);
   while (true) {
     // One triangle of the pending leaf.
     if (w.leaf_first < w.leaf_end) {
@@ -275,25 +317,32 @@ uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint igno
 
 // Closest hit (any_hit == false) or the first hit found (any_hit == true, for shadow and
 // visibility rays) with t in (t_min, t_max). On a hit, t_max is its distance; returns the triangle
-// id or SGB_BVH_INVALID.
+// id or SGB_BVH_INVALID. descend_to_origin: the first steps down to the ray's origin run in a loop
+// of their own (sgb_bvh_descend), worth it for rays that start inside the scene and share their
+// origin with the rest of their subgroup (the bake's); the result is the same either way.
 //
 // The register stack holds 9 entries, enough for almost every ray (on the paper scene's bake
 // rays 0.15% need more). A ray that overflows it is traced again with the full stack, from the
 // root but with the t_max found so far; when no lane overflows, that second loop costs one masked
 // iteration.
-uint sgb_trace(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore_triangle, bool any_hit) {
+uint sgb_trace_ex(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore_triangle, bool any_hit,
+                  bool descend_to_origin) {
   bool overflow;
-  uint hit_triangle = sgb_trace_loop(q, t_max, hit_uv, ignore_triangle, any_hit, false, overflow);
+  uint hit_triangle = sgb_trace_loop(q, t_max, hit_uv, ignore_triangle, any_hit, descend_to_origin, false, overflow);
   if (overflow) {
     vec2 uv;
     bool unused;
-    uint again = sgb_trace_loop(q, t_max, uv, ignore_triangle, any_hit, true, unused);
+    uint again = sgb_trace_loop(q, t_max, uv, ignore_triangle, any_hit, false, true, unused);
     if (again != SGB_BVH_INVALID) {
       hit_triangle = again;
       hit_uv = uv;
     }
   }
   return hit_triangle;
+}
+
+uint sgb_trace(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore_triangle, bool any_hit) {
+  return sgb_trace_ex(q, t_max, hit_uv, ignore_triangle, any_hit, false);
 }
 
 #endif

@@ -376,13 +376,31 @@ TEST_F(BvhTraversalTest, FullStackPathAgreesWithEmbree) {
   check_any("any-hit random, full-stack path", raysets::random_rays(lo(), hi(), 65536, 13));
 }
 
+// The bake traces with descend_to_origin (lib/bvh.glsl, sgb_bvh_descend): the steps from the root
+// down to the deepest box that holds the ray's origin run in a loop of their own, which pushes the
+// siblings the ray hits onto the same register stack. Rays from surfaces descend deepest (about 15
+// of the paper scene's 24 levels); random rays from inside the scene's box less. With one register
+// entry, most rays overflow during the descent itself and are traced again from the root.
+TEST_F(BvhTraversalTest, DescentToOriginAgreesWithEmbree) {
+  caster->descend_to_origin = true;
+  check_closest("surface hemisphere, descent",
+                raysets::surface_hemisphere_rays(scene().positions, scene().triangles, kHemisphereRays / 2, 21));
+  check_closest("random, descent", raysets::random_rays(lo(), hi(), kRandomRays / 4, 22));
+  check_any("any-hit surface hemisphere, descent",
+            raysets::surface_hemisphere_rays(scene().positions, scene().triangles, 65536, 23));
+  caster->register_stack_entries = 1;
+  check_closest("surface hemisphere, descent and full-stack path",
+                raysets::surface_hemisphere_rays(scene().positions, scene().triangles, kHemisphereRays / 4, 24));
+}
+
 // Scenes the paper scene does not have: none, one and three triangles (the root is a leaf, or has
 // leaves for children), and a row of 2,048 quads along x that rays cross end to end, so that the
 // ordered traversal pushes a far child at nearly every level of an 11-level tree: deeper than the
-// register stack (SGB_BVH_REGISTER_ENTRIES). Each against Embree ray by ray, with the register stack
-// at its size and at one entry; every quad is at its own x, so there are no ties. With the full-stack
-// retrace disabled the row fails at both sizes (its rays overflow 9 entries) and the three triangles
-// at one entry.
+// register stack (SGB_BVH_REGISTER_ENTRIES); rays that start in the middle of the row push their
+// far siblings during the descent to their origin (descend_to_origin) instead. Each against Embree
+// ray by ray, with the register stack at its size and at one entry, with and without the descent;
+// every quad is at its own x, so there are no ties. With the full-stack retrace disabled the row
+// fails at both sizes (its rays overflow 9 entries) and the three triangles at one entry.
 class BvhTraversalSmallScenesTest : public test::GpuTest {};
 
 TEST_F(BvhTraversalSmallScenesTest, TinyScenesAndDeepStacksAgreeWithEmbree) {
@@ -422,6 +440,13 @@ TEST_F(BvhTraversalSmallScenesTest, TinyScenesAndDeepStacksAgreeWithEmbree) {
       const glm::vec3 d = glm::normalize(glm::vec3(sign, 0.01f * u(rng), 0.01f * u(rng)));
       rays.push_back(gpu::Ray{glm::vec4(o, 0.0f), glm::vec4(d, kInf)});
     }
+    // Rays from between two quads in the middle of the row, along it either way.
+    for (uint32_t i = 0; i < 2048; ++i) {
+      const float sign = i % 2 ? -1.0f : 1.0f;
+      const glm::vec3 o(10.005f, u(rng), u(rng));
+      const glm::vec3 d = glm::normalize(glm::vec3(sign, 0.01f * u(rng), 0.01f * u(rng)));
+      rays.push_back(gpu::Ray{glm::vec4(o, 0.0f), glm::vec4(d, kInf)});
+    }
     std::uniform_real_distribution<float> unit(0.0f, 1.0f);
     for (uint32_t i = 0; i < 4096; ++i) {
       glm::vec3 target = c.positions[i % c.positions.size()];
@@ -441,9 +466,12 @@ TEST_F(BvhTraversalSmallScenesTest, TinyScenesAndDeepStacksAgreeWithEmbree) {
     if (!c.triangles.empty()) {
       EXPECT_GT(hits, rays.size() / 4) << c.name << ": too few hits to tell anything";
     }
-    for (const uint32_t entries : {uint32_t(SGB_BVH_REGISTER_ENTRIES), 1u}) {
+    for (const uint32_t variant : {0u, 1u, 2u, 3u}) {
+      const uint32_t entries = variant % 2 ? 1u : uint32_t(SGB_BVH_REGISTER_ENTRIES);
+      const bool descend = variant >= 2;
       RayCaster caster(*context, bvh);
       caster.register_stack_entries = entries;
+      caster.descend_to_origin = descend;
       const RayCaster::Result r = caster.trace(rays);
       uint64_t wrong = 0;
       std::string first;
@@ -455,7 +483,8 @@ TEST_F(BvhTraversalSmallScenesTest, TinyScenesAndDeepStacksAgreeWithEmbree) {
         if (!same && wrong++ == 0)
           first = fmt::format("ray {}: compute triangle {} t {}, Embree triangle {} t {}", i, a.triangle, a.t, b.triangle, b.t);
       }
-      EXPECT_EQ(wrong, 0u) << c.name << ", " << entries << " register entries; first: " << first;
+      EXPECT_EQ(wrong, 0u) << c.name << ", " << entries << " register entries" << (descend ? ", descent" : "")
+                           << "; first: " << first;
     }
   }
 }
