@@ -7,6 +7,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <limits>
 #include <cstring>
 #include <thread>
 #include <vector>
@@ -57,11 +59,22 @@ EmbreeScene::~EmbreeScene() {
 }
 
 namespace {
+// Embree's closed segment [tnear, tfar] for the open interval (t_min, t_max): the next floats
+// inwards. With t_min = 0 that is the smallest normal float, not a denormal, which the
+// denormals-are-zero mode would read as 0 again. The paper scene's bake shows why it matters: seven
+// floor vertices lie exactly in the plane of the red box's front face, and Embree's inclusive tnear
+// reported every ray that leaves that plane as a hit at t = 0 (46,259 of its 644 M rays).
+glm::vec2 embree_segment(float t_min, float t_max) {
+  const float lo = t_min == 0.0f ? std::numeric_limits<float>::min() : std::nextafter(t_min, std::numeric_limits<float>::infinity());
+  return glm::vec2(lo, std::nextafter(t_max, -std::numeric_limits<float>::infinity()));
+}
+
 void fill_ray(RTCRay& r, const gpu::Ray& ray) {
+  const glm::vec2 segment = embree_segment(ray.origin_tmin.w, ray.direction_tmax.w);
   r.org_x = ray.origin_tmin.x, r.org_y = ray.origin_tmin.y, r.org_z = ray.origin_tmin.z;
-  r.tnear = ray.origin_tmin.w;
+  r.tnear = segment.x;
   r.dir_x = ray.direction_tmax.x, r.dir_y = ray.direction_tmax.y, r.dir_z = ray.direction_tmax.z;
-  r.tfar = ray.direction_tmax.w;
+  r.tfar = segment.y;
   r.time = 0.0f;
   r.mask = 0xFFFFFFFFu;
   r.id = 0;
@@ -109,9 +122,10 @@ void EmbreeScene::intersect8(const gpu::Ray* rays, gpu::RayHit* hits, uint32_t c
     valid[i] = on ? -1 : 0;
     const gpu::Ray& r = rays[on ? i : 0];
     rh.ray.org_x[i] = r.origin_tmin.x, rh.ray.org_y[i] = r.origin_tmin.y, rh.ray.org_z[i] = r.origin_tmin.z;
-    rh.ray.tnear[i] = r.origin_tmin.w;
+    const glm::vec2 segment = embree_segment(r.origin_tmin.w, r.direction_tmax.w);
+    rh.ray.tnear[i] = segment.x;
     rh.ray.dir_x[i] = r.direction_tmax.x, rh.ray.dir_y[i] = r.direction_tmax.y, rh.ray.dir_z[i] = r.direction_tmax.z;
-    rh.ray.tfar[i] = r.direction_tmax.w;
+    rh.ray.tfar[i] = segment.y;
     rh.ray.time[i] = 0.0f;
     rh.ray.mask[i] = 0xFFFFFFFFu;
     rh.ray.id[i] = i;

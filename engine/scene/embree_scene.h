@@ -19,6 +19,9 @@ class EmbreeScene {
   EmbreeScene(const EmbreeScene&) = delete;
   EmbreeScene& operator=(const EmbreeScene&) = delete;
 
+  // Every query counts hits with t in the open interval (t_min, t_max), as the compute traversal
+  // does (lib/bvh.glsl); Embree's own segment [tnear, tfar] includes its ends, so a ray that starts
+  // exactly on a triangle would hit it at t = 0 (embree_segment).
   // rtcIntersect1: t = ray t_max and triangle = SGB_BVH_INVALID on a miss.
   gpu::RayHit intersect(const gpu::Ray& ray) const;
   // rtcOccluded1.

@@ -489,6 +489,44 @@ TEST_F(BvhTraversalSmallScenesTest, TinyScenesAndDeepStacksAgreeWithEmbree) {
   }
 }
 
+// EmbreeScene counts hits in the open interval (t_min, t_max), as the compute traversal does;
+// Embree's own segment is closed, so EmbreeScene narrows it (embree_segment). Rays that start
+// exactly on a triangle and leave it must not hit it at t = 0: the paper scene's bake has seven
+// vertices in the plane of the red box's front face, where Embree reported 46,259 such hits
+// against the compute bake's misses. Fails with Embree's tnear passed through unchanged (every
+// ray hits at t = 0). The compute traversal is not held to this: the watertight test's t is
+// rounded, so from a point exactly on a plane about a fifth of these rays hit at t ~ 1e-8; rays are
+// meant to start off their surface (sgb_offset_ray_origin).
+TEST_F(BvhTraversalSmallScenesTest, EmbreeCountsNoHitAtTMin) {
+  const std::vector<glm::vec3> positions{{-2, -2, 0}, {2, -2, 0}, {0, 2, 0}};
+  const std::vector<glm::uvec3> triangles{{0, 1, 2}};
+  const EmbreeScene embree(positions, triangles);
+  std::mt19937 rng(29);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  std::vector<gpu::Ray> rays, crossing;
+  for (uint32_t i = 0; i < 1024; ++i) {
+    const glm::vec3 o(0.5f * u(rng), 0.5f * u(rng), 0.0f);  // on the triangle, z exactly 0
+    const glm::vec3 d = glm::normalize(glm::vec3(u(rng), u(rng), u(rng) + (i % 2 ? 0.1f : -0.1f)));
+    rays.push_back(gpu::Ray{glm::vec4(o, 0.0f), glm::vec4(d, kInf)});
+    // The same lines from one unit back: each hits the triangle at t = 1.
+    crossing.push_back(gpu::Ray{glm::vec4(o - d, 0.0f), glm::vec4(d, kInf)});
+  }
+  std::vector<gpu::RayHit> hits(rays.size());
+  std::vector<uint8_t> occluded(rays.size());
+  embree.intersect(rays, hits);
+  embree.occluded(rays, occluded);
+  EXPECT_EQ(std::count_if(hits.begin(), hits.end(), [](const gpu::RayHit& h) { return h.triangle != SGB_BVH_INVALID; }), 0);
+  EXPECT_EQ(std::count(occluded.begin(), occluded.end(), uint8_t(1)), 0);
+  // Not a test that misses everything: the crossing rays hit, at t = 1.
+  embree.intersect(crossing, hits);
+  embree.occluded(crossing, occluded);
+  for (size_t i = 0; i < hits.size(); ++i) {
+    ASSERT_EQ(hits[i].triangle, 0u) << "crossing ray " << i;
+    EXPECT_NEAR(hits[i].t, 1.0f, 1e-5f) << "crossing ray " << i;
+    EXPECT_EQ(occluded[i], 1u) << "crossing ray " << i;
+  }
+}
+
 // ---- Any hit against rtcOccluded1 -------------------------------------------------------------
 
 TEST_F(BvhTraversalTest, AnyHitSurfaceHemisphereRays) {
