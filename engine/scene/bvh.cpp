@@ -176,13 +176,26 @@ struct Flattener {
     c.ref = index | count << SGB_BVH_COUNT_SHIFT;
   }
 
-  // Emits `node` (an inner node) at index `index`; children follow depth-first.
+  // Emits `node` (an inner node) at index `index`; its subtrees follow depth-first, left first.
   void emit_inner(const BuildInner* node, uint32_t index, uint32_t depth) {
     if (depth > SGB_BVH_MAX_DEPTH)
       throw Error(fmt::format("BVH build: tree deeper than the traversal stack ({} levels); the scene has too many "
                               "coincident triangles",
                               SGB_BVH_MAX_DEPTH));
     bvh.stats.max_depth = std::max(bvh.stats.max_depth, depth);
+    // A node's inner children are stored side by side, so that a pair fills one 64-byte cache line
+    // (the header and the root fill the first): a ray that visits both reads one line. A pair with
+    // one inner child keeps the second slot as padding.
+    uint32_t child_index[2] = {SGB_BVH_INVALID, SGB_BVH_INVALID};
+    if (!node->children[0]->leaf || !node->children[1]->leaf) {
+      const uint32_t first = uint32_t(bvh.nodes.size());
+      bvh.nodes.emplace_back();
+      bvh.nodes.emplace_back();
+      for (int side = 0, next = 0; side < 2; ++side)
+        if (!node->children[side]->leaf) child_index[side] = first + uint32_t(next++);
+      if (node->children[0]->leaf || node->children[1]->leaf)
+        for (int side = 0; side < 2; ++side) set_child(bvh.nodes[first + 1], side, {}, {}, SGB_BVH_INVALID, 0);
+    }
     for (int side = 0; side < 2; ++side) {
       const RTCBounds& b = node->bounds[side];
       const glm::vec3 lo(b.lower_x, b.lower_y, b.lower_z), hi(b.upper_x, b.upper_y, b.upper_z);
@@ -194,13 +207,13 @@ struct Flattener {
         bvh.stats.sah_cost += half_area(lo, hi) / root_area * options.intersection_cost * leaf->count;
         bvh.stats.max_depth = std::max(bvh.stats.max_depth, depth + 1);
       } else {
-        const uint32_t child_index = uint32_t(bvh.nodes.size());
-        bvh.nodes.emplace_back();
-        set_child(bvh.nodes[index], side, lo, hi, child_index, 0);
+        set_child(bvh.nodes[index], side, lo, hi, child_index[side], 0);
         bvh.stats.sah_cost += half_area(lo, hi) / root_area * options.traversal_cost;
-        emit_inner(static_cast<const BuildInner*>(child), child_index, depth + 1);
       }
     }
+    for (int side = 0; side < 2; ++side)
+      if (!node->children[side]->leaf)
+        emit_inner(static_cast<const BuildInner*>(node->children[side]), child_index[side], depth + 1);
   }
 };
 

@@ -6,7 +6,9 @@
 // traversal loop (measured with bench_rays: 3.3 -> 4.0 Mrays/s for camera rays, procedural scene).
 //
 // Node buffer (usamplerBuffer, RGBA32UI): texels 0 and 1 are the BvhHeader; node i occupies
-// texels 2 + 2i and 3 + 2i. Node 0 is the root. A node is binary and stores both children's boxes
+// texels 2 + 2i and 3 + 2i. Node 0 is the root. A node's inner children are a pair of nodes side
+// by side (c, c + 1 with c odd: one 64-byte line; a lone inner child leaves c + 1 as padding, a
+// node with two empty children that no parent names). A node is binary and stores both children's boxes
 // (Embree's builder may report a node's bounds before its children exist, PLATFORM.md), each
 // quantized to 16 bits per coordinate on the scene's grid (origin + q * scale), rounded outwards
 // by one extra step so that decoding in float never shrinks a box. A child is

@@ -197,8 +197,24 @@ Problems check_bvh(const Bvh& bvh, std::span<const glm::vec3> positions, std::sp
     }
   }
 
-  for (size_t i = 0; i < bvh.nodes.size(); ++i)
-    if (!node_seen[i]) p.add("node {} is not reachable from the root", i);
+  // The layout (bvh.cpp, emit_inner): a node's inner children are a pair at (c, c + 1) with c odd,
+  // so that the pair fills one cache line after the 32-byte header and the root; a lone inner
+  // child is at c and c + 1 is padding, a node that no parent names and that has two empty children.
+  for (size_t i = 0; i < bvh.nodes.size(); ++i) {
+    const gpu::BvhNode& n = bvh.nodes[i];
+    const auto inner = [](const gpu::BvhChild& c) { return c.ref != SGB_BVH_INVALID && (c.ref >> SGB_BVH_COUNT_SHIFT) == 0; };
+    const uint32_t l = n.left.ref & SGB_BVH_INDEX_MASK, r = n.right.ref & SGB_BVH_INDEX_MASK;
+    if (node_seen[i] && (inner(n.left) || inner(n.right))) {
+      const uint32_t c = inner(n.left) ? l : r;
+      if (c % 2 != 1) p.add("node {}: its children's pair starts at node {}, not at an odd index", i, c);
+      if (inner(n.left) && inner(n.right) && r != l + 1)
+        p.add("node {}: its inner children {} and {} are not side by side", i, l, r);
+    }
+    if (node_seen[i]) continue;
+    const bool padding = i % 2 == 0 && i >= 2 && node_seen[i - 1] && n.left.ref == SGB_BVH_INVALID &&
+                         n.right.ref == SGB_BVH_INVALID;
+    if (!padding) p.add("node {} is not reachable from the root", i);
+  }
   for (size_t i = 0; i < bvh.triangles.size(); ++i)
     if (!slot_seen[i]) p.add("triangle slot {} is in no leaf", i);
   for (size_t id = 0; id < triangles.size(); ++id) {
