@@ -6,7 +6,7 @@
 //        [--out FILE] [--f16]
 //
 // --device auto bakes with compute shaders on a GPU and with Embree when the only Vulkan device is a
-// CPU (lavapipe), where Embree is 4x faster; --device cpu forces the compute bake on lavapipe.
+// CPU (lavapipe), where Embree is about 3.5x faster; --device cpu forces the compute bake on lavapipe.
 //
 // Answers from the cache when it holds the bake (the summary says "from the cache"), else bakes
 // (maps and visibility, PCA, coefficients: bake/bake_service.h), stores the bake in the cache and,
