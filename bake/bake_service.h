@@ -71,7 +71,9 @@ class Context;
 namespace sgb::bake {
 
 // Bumped whenever the service changes what a bake contains for the same settings.
-inline constexpr uint32_t kBakeServiceVersion = 3;  // 3: origins moved into their faces (bake_origins)
+// 3: origins moved into their faces (bake_origins); 4: the Embree bake counts hits in the open
+// interval (t_min, t_max), no longer at t = 0 (EmbreeScene, embree_segment).
+inline constexpr uint32_t kBakeServiceVersion = 4;
 
 // Vertices sampled for the reconstruction statistics (step 6).
 inline constexpr uint32_t kStatisticsVertices = 1024;
