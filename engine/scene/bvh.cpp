@@ -186,14 +186,14 @@ struct Flattener {
     // A node's inner children are stored side by side, so that a pair fills one 64-byte cache line
     // (the header and the root fill the first): a ray that visits both reads one line. A pair with
     // one inner child keeps the second slot as padding.
+    const bool inner[2] = {!node->children[0]->leaf, !node->children[1]->leaf};
     uint32_t child_index[2] = {SGB_BVH_INVALID, SGB_BVH_INVALID};
-    if (!node->children[0]->leaf || !node->children[1]->leaf) {
+    if (inner[0] || inner[1]) {
       const uint32_t first = uint32_t(bvh.nodes.size());
-      bvh.nodes.emplace_back();
-      bvh.nodes.emplace_back();
-      for (int side = 0, next = 0; side < 2; ++side)
-        if (!node->children[side]->leaf) child_index[side] = first + uint32_t(next++);
-      if (node->children[0]->leaf || node->children[1]->leaf)
+      bvh.nodes.resize(first + 2);
+      if (inner[0]) child_index[0] = first;
+      if (inner[1]) child_index[1] = inner[0] ? first + 1 : first;
+      if (!(inner[0] && inner[1]))
         for (int side = 0; side < 2; ++side) set_child(bvh.nodes[first + 1], side, {}, {}, SGB_BVH_INVALID, 0);
     }
     for (int side = 0; side < 2; ++side) {
@@ -212,8 +212,7 @@ struct Flattener {
       }
     }
     for (int side = 0; side < 2; ++side)
-      if (!node->children[side]->leaf)
-        emit_inner(static_cast<const BuildInner*>(node->children[side]), child_index[side], depth + 1);
+      if (inner[side]) emit_inner(static_cast<const BuildInner*>(node->children[side]), child_index[side], depth + 1);
   }
 };
 

@@ -65,8 +65,9 @@ namespace {
 // floor vertices lie exactly in the plane of the red box's front face, and Embree's inclusive tnear
 // reported every ray that leaves that plane as a hit at t = 0 (46,259 of its 644 M rays).
 glm::vec2 embree_segment(float t_min, float t_max) {
-  const float lo = t_min == 0.0f ? std::numeric_limits<float>::min() : std::nextafter(t_min, std::numeric_limits<float>::infinity());
-  return glm::vec2(lo, std::nextafter(t_max, -std::numeric_limits<float>::infinity()));
+  constexpr float inf = std::numeric_limits<float>::infinity();
+  const float lo = t_min == 0.0f ? std::numeric_limits<float>::min() : std::nextafter(t_min, inf);
+  return glm::vec2(lo, std::nextafter(t_max, -inf));
 }
 
 void fill_ray(RTCRay& r, const gpu::Ray& ray) {

@@ -133,11 +133,14 @@ SgbBvhGrid sgb_bvh_grid(SgbRayQuery q) {
   return g;
 }
 
-// Entry distance of the ray into a child's box (16-bit grid coordinates, shared/bvh.h); true when
-// it enters before t_max.
+// A child's box corners in grid units (16-bit coordinates, shared/bvh.h).
+vec3 sgb_child_lo(uvec4 c) { return vec3(uvec3(c.x & 0xFFFFu, c.x >> 16, c.y & 0xFFFFu)); }
+vec3 sgb_child_hi(uvec4 c) { return vec3(uvec3(c.y >> 16, c.z & 0xFFFFu, c.z >> 16)); }
+
+// Entry distance of the ray into a child's box; true when it enters before t_max.
 bool sgb_ray_child_box(SgbRayQuery q, SgbBvhGrid g, uvec4 c, float t_max, out float t_enter) {
-  vec3 t0 = vec3(uvec3(c.x & 0xFFFFu, c.x >> 16, c.y & 0xFFFFu)) * g.scale_t + g.origin_t;
-  vec3 t1 = vec3(uvec3(c.y >> 16, c.z & 0xFFFFu, c.z >> 16)) * g.scale_t + g.origin_t;
+  vec3 t0 = sgb_child_lo(c) * g.scale_t + g.origin_t;
+  vec3 t1 = sgb_child_hi(c) * g.scale_t + g.origin_t;
   vec3 tn = sgb_fast_min(t0, t1);
   vec3 tf = sgb_fast_max(t0, t1);
   float enter = sgb_fast_max(sgb_fast_max(tn.x, tn.y), sgb_fast_max(tn.z, q.t_min));
@@ -173,6 +176,15 @@ uint sgb_bvh_register_entry(SgbBvhWalk w, const int k) {
   return k == 0 ? w.top : (k <= 4 ? w.below0[max(k - 1, 0)] : w.below1[max(k - 5, 0)]);
 }
 
+// True when all SGB_BVH_STACK_REGISTERS register entries are taken (a push would overflow).
+bool sgb_bvh_registers_full(SgbBvhWalk w) {
+  return sgb_bvh_register_entry(w, SGB_BVH_STACK_REGISTERS - 1) != SGB_BVH_INVALID;
+}
+
+bool sgb_bvh_stack_empty(SgbBvhWalk w, const bool full_stack) {
+  return full_stack ? w.sp == 0 : w.top == SGB_BVH_INVALID;
+}
+
 // A leaf in `cur` becomes the pending one once that is done, or joins it when its triangles
 // follow the pending ones (sibling leaves are stored one after the other).
 void sgb_bvh_take_leaf(inout SgbBvhWalk w) {
@@ -192,7 +204,7 @@ void sgb_bvh_take_leaf(inout SgbBvhWalk w) {
 // node: the nearer child hit goes to `cur`, the farther one onto the stack.
 void sgb_bvh_step(SgbRayQuery q, SgbBvhGrid grid, float t_max, const bool full_stack, inout SgbBvhWalk w) {
   sgb_bvh_take_leaf(w);
-  if (w.cur == SGB_BVH_INVALID && (full_stack ? w.sp > 0 : w.top != SGB_BVH_INVALID)) {
+  if (w.cur == SGB_BVH_INVALID && !sgb_bvh_stack_empty(w, full_stack)) {
     if (!full_stack || w.sp > w.spilled) {
       w.cur = w.top;
       if (!full_stack) {
@@ -213,7 +225,7 @@ void sgb_bvh_step(SgbRayQuery q, SgbBvhGrid grid, float t_max, const bool full_s
     bool hit_left = sgb_ray_child_box(q, grid, cl, t_max, t_left) && cl.w != SGB_BVH_INVALID;
     bool hit_right = sgb_ray_child_box(q, grid, cr, t_max, t_right) && cr.w != SGB_BVH_INVALID;
     if (hit_left && hit_right) {
-      if (!full_stack && sgb_bvh_register_entry(w, SGB_BVH_STACK_REGISTERS - 1) != SGB_BVH_INVALID) {
+      if (!full_stack && sgb_bvh_registers_full(w)) {
         w.overflow = true;  // `cur` stays: the node is not visited
       } else {
         bool left_first = t_left <= t_right;
@@ -238,9 +250,8 @@ void sgb_bvh_step(SgbRayQuery q, SgbBvhGrid grid, float t_max, const bool full_s
 
 // True when a child's box (grid units) holds the point p (grid units).
 bool sgb_child_contains(uvec4 c, vec3 p) {
-  vec3 lo = vec3(uvec3(c.x & 0xFFFFu, c.x >> 16, c.y & 0xFFFFu));
-  vec3 hi = vec3(uvec3(c.y >> 16, c.z & 0xFFFFu, c.z >> 16));
-  return all(greaterThanEqual(p, lo)) && all(lessThanEqual(p, hi)) && c.w != SGB_BVH_INVALID;
+  return all(greaterThanEqual(p, sgb_child_lo(c))) && all(lessThanEqual(p, sgb_child_hi(c))) &&
+         c.w != SGB_BVH_INVALID;
 }
 
 // The first node steps of a ray that starts inside the scene, in a loop of their own. From the
@@ -262,10 +273,12 @@ void sgb_bvh_descend(SgbRayQuery q, SgbBvhGrid grid, float t_max, inout SgbBvhWa
     uvec4 other = in_left ? cr : cl;
     float t_other;
     if (other.w != SGB_BVH_INVALID && sgb_ray_child_box(q, grid, other, t_max, t_other)) {
-      if (sgb_bvh_register_entry(w, SGB_BVH_STACK_REGISTERS - 1) != SGB_BVH_INVALID) {
+      if (sgb_bvh_registers_full(w)) {
         w.overflow = true;
         break;
       }
+      // The push is written out here and in sgb_bvh_step: as a function with inout fields, called
+      // inside this masked `if`, it cost the loop 22 more instructions (JIT code read back).
       w.below1 = uvec4(w.below0.w, w.below1.xyz);
       w.below0 = uvec4(w.top, w.below0.xyz);
       w.top = other.w;
@@ -315,7 +328,7 @@ uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint igno
     if (!full_stack) sgb_bvh_step(q, grid, t_max, full_stack, w);
     sgb_bvh_take_leaf(w);
     if (w.overflow) break;
-    if (w.cur == SGB_BVH_INVALID && (full_stack ? w.sp == 0 : w.top == SGB_BVH_INVALID) && w.leaf_first >= w.leaf_end) break;
+    if (w.cur == SGB_BVH_INVALID && sgb_bvh_stack_empty(w, full_stack) && w.leaf_first >= w.leaf_end) break;
   }
   overflow = w.overflow;
   return hit_triangle;

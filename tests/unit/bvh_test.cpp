@@ -200,9 +200,9 @@ Problems check_bvh(const Bvh& bvh, std::span<const glm::vec3> positions, std::sp
   // The layout (bvh.cpp, emit_inner): a node's inner children are a pair at (c, c + 1) with c odd,
   // so that the pair fills one cache line after the 32-byte header and the root; a lone inner
   // child is at c and c + 1 is padding, a node that no parent names and that has two empty children.
+  const auto inner = [](const gpu::BvhChild& c) { return c.ref != SGB_BVH_INVALID && (c.ref >> SGB_BVH_COUNT_SHIFT) == 0; };
   for (size_t i = 0; i < bvh.nodes.size(); ++i) {
     const gpu::BvhNode& n = bvh.nodes[i];
-    const auto inner = [](const gpu::BvhChild& c) { return c.ref != SGB_BVH_INVALID && (c.ref >> SGB_BVH_COUNT_SHIFT) == 0; };
     const uint32_t l = n.left.ref & SGB_BVH_INDEX_MASK, r = n.right.ref & SGB_BVH_INDEX_MASK;
     if (node_seen[i] && (inner(n.left) || inner(n.right))) {
       const uint32_t c = inner(n.left) ? l : r;
