@@ -47,6 +47,7 @@ add_library(sgb_engine STATIC
   scene/embree_scene.cpp
   scene/ray_sets.cpp
   frame/frame.cpp
+  frame/distance_rows.cpp
   frame/ray_caster.cpp
   frame/device_scene.cpp)
 target_link_libraries(sgb_engine PUBLIC sgb_graph sgb_vk sgb_image glm::glm nlohmann_json::nlohmann_json

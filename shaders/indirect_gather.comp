@@ -26,14 +26,15 @@ const bool kExact = (kFlags & SGB_INDIRECT_FLAG_EXACT) != 0u;
 // (One comparison each, no &&: glslang turns && of specialization constants into branches.)
 const bool kGlossySampling = (kFlags & (SGB_INDIRECT_FLAG_GLOSSY | SGB_INDIRECT_FLAG_COSINE_ONLY)) == SGB_INDIRECT_FLAG_GLOSSY;
 const bool kUniform = (kFlags & SGB_INDIRECT_FLAG_UNIFORM) != 0u;
+const bool kStoreIndirect = (kFlags & SGB_INDIRECT_FLAG_COMBINED_ONLY) == 0u;
 
 layout(binding = SGB_INDIRECT_BINDING_VERTICES) uniform samplerBuffer vertex_texels;
 layout(binding = SGB_INDIRECT_BINDING_TRIANGLES) uniform usamplerBuffer triangle_texels;
 layout(binding = SGB_INDIRECT_BINDING_MATERIALS) uniform samplerBuffer material_texels;
-layout(binding = SGB_INDIRECT_BINDING_MEAN) uniform samplerBuffer map_mean;
-// Eight half floats per texel: a texel's N_D basis values (a vertex's N_D coefficients) padded to
-// a multiple of 8 and read as kOctets uvec4s, half the fetches of float32.
-layout(binding = SGB_INDIRECT_BINDING_BASIS) uniform usamplerBuffer map_basis;
+// A texel's row (shared/indirect.h): its N_D basis values as signed bytes, then the mean and the
+// bytes' scale, read as kRowTexels uvec4s. A vertex's N_D coefficients: half floats padded to a
+// multiple of 8, read as kOctets uvec4s.
+layout(binding = SGB_INDIRECT_BINDING_ROWS) uniform usamplerBuffer map_rows;
 layout(binding = SGB_INDIRECT_BINDING_COEFFS) uniform usamplerBuffer map_coeffs;
 layout(binding = SGB_INDIRECT_BINDING_POSITION, rgba32f) uniform readonly image2D g_position;
 layout(binding = SGB_INDIRECT_BINDING_NORMAL, rgba32f) uniform readonly image2D g_normal;
@@ -59,7 +60,6 @@ layout(push_constant, std430) uniform Params { IndirectParams params; };
 
 #include "lib/indirect_shading.glsl"
 
-vec4 coeff[2u * kOctets];
 
 // f cos / pdf of sample direction l: the glTF BRDF (diffuse under the dielectric layer plus the
 // exact GGX D V F) over the sampling pdf (cosine cos / pi, uniform 1 / (2 pi), or the glossy
@@ -83,6 +83,30 @@ vec3 sample_throughput(vec3 l, vec3 v, vec3 n, float n_dot_v, vec3 f0, vec3 diff
 
 vec4 unpack_low(uvec4 h) { return vec4(unpackHalf2x16(h.x), unpackHalf2x16(h.y)); }
 vec4 unpack_high(uvec4 h) { return vec4(unpackHalf2x16(h.z), unpackHalf2x16(h.w)); }
+// Four signed bytes, the lowest first (sign-extended by the arithmetic shift).
+vec4 unpack_bytes(uint w) { return vec4((ivec4(w) << ivec4(24, 16, 8, 0)) >> 24); }
+
+const uint kWords = 2u * kOctets;                // a row's basis words, four values each
+const uint kRowTexels = (kWords + 2u + 3u) / 4u;  // then the mean and the scale, padded to uvec4s
+
+// The coefficients a reconstruction reads: the pixel's interpolated ones (fast), a vertex's (exact).
+vec4 coeff[2u * kOctets];
+
+// Texel t's encoded distance: its mean plus its basis row against the coefficients in coeff
+// (word w of the row against coeff[w]).
+float reconstruct(uint t) {
+  float acc = 0.0, mean = 0.0, scale = 0.0;
+  for (uint r = 0u; r < kRowTexels; ++r) {
+    uvec4 b = texelFetch(map_rows, int(t * kRowTexels + r));
+    for (uint i = 0u; i < 4u; ++i) {
+      uint w = 4u * r + i;
+      if (w < kWords) acc += dot(unpack_bytes(b[i]), coeff[w]);
+      else if (w == kWords) mean = uintBitsToFloat(b[i]);
+      else if (w == kWords + 1u) scale = uintBitsToFloat(b[i]);
+    }
+  }
+  return mean + scale * acc;
+}
 
 uint pcg_hash(uint v) {
   uint state = v * 747796405u + 2891336453u;
@@ -99,47 +123,217 @@ vec2 square_sample(uint k, vec2 shift) {
   return u - floor(u);
 }
 
+// The pixel's state, set once in main; both stages of every sample read it.
+ivec2 pixel;
+uint pixel_id, tri;
+vec3 x, n, ng, v;
+float n_dot_v;
+vec3 f0, diffuse_albedo;
+float alpha;
+float p_spec;
+SgWarpedNdf warp;
+mat3 shading, to_local;
+uvec3 corner;
+vec3 corner_w;
+mat3 corner_frame[3];
+vec2 shift;
+vec3 cam_right, cam_up, cam_fwd;
+float right2, up2;
+float inv_samples;
+
+// A sample between its two stages: its direction, the hit distance, the hit's pixel.
+struct GatherSample {
+  vec3 l;
+  float d;
+  ivec2 q;
+  bool live;       // above the surface, and the maps (or the ray) found a hit: it may carry light
+  bool on_screen;  // x_k projects inside the screen: its lookup texel is read
+  uint hit_tri;    // the traced hit (SGB_BVH_INVALID: not traced yet)
+  vec2 hit_uv;
+};
+
+// Stage 1 of sample k: its direction, its hit distance from the maps (or the BVH), and where
+// x_k = x + d l lands on the screen.
+GatherSample prepare_sample(uint k) {
+  GatherSample s;
+  s.q = ivec2(0);
+  s.on_screen = false;
+  s.hit_tri = SGB_BVH_INVALID;
+  s.hit_uv = vec2(0.0);
+  s.d = -1.0;
+  vec2 sq = square_sample(k, shift);
+  // Cosine-weighted: the concentric disk lifted to the hemisphere (Malley). Its texel follows
+  // without inverse trigonometry: the equal-area map's disk point l.xy / sqrt(1 + z) has the
+  // disk point's angle, and the concentric map is radially linear, so the map coordinate is
+  // the square point pulled toward the centre by 1 / sqrt(1 + z). Uniform: the equal-area map
+  // itself, whose coordinate is the square point.
+  vec3 local;
+  vec2 map_s;
+  if (kUniform) {
+    local = sgb_hemisphere_direction(sq);
+    map_s = sq;
+  } else {
+    vec2 dk = sgb_square_to_disk(sq);
+    local = vec3(dk, sqrt(max(1.0 - dot(dk, dk), 0.0)));
+    map_s = 0.5 + (sq - 0.5) * inversesqrt(1.0 + local.z);
+  }
+  s.l = shading * local;
+  // Glossy pixels: with probability p_spec from the BRDF's SG lobe (the warped NDF, vMF
+  // sampling) instead; every sample is weighted by the mixture's pdf (one-sample balance
+  // heuristic), so both halves stay unbiased.
+  if (kGlossySampling && p_spec > 0.0) {
+    uint h = pcg_hash(pixel_id ^ pcg_hash(k * 0x9E3779B9u + params.seed));
+    if (unit_float(pcg_hash(h ^ 0x68E31DA4u)) < p_spec) {
+      s.l = sg_sample_vmf(warp.axis, warp.sharpness, vec2(unit_float(h), unit_float(pcg_hash(h))));
+      local = to_local * s.l;
+      map_s = sgb_hemisphere_coordinate(local);
+    }
+  }
+  // Below the surface: no light reflected, no baked distance.
+  s.live = local.z > 0.0;
+  uint R = params.resolution;
+  if (kTraceAll) {
+    float t_max = 1.0 / 0.0;
+    vec3 origin = sgb_offset_ray_origin(x, dot(ng, s.l) >= 0.0 ? ng : -ng);
+    s.hit_tri = sgb_trace(sgb_make_ray_query(origin, s.l, 0.0), t_max, s.hit_uv, tri, false);
+    s.d = s.hit_tri == SGB_BVH_INVALID ? -1.0 : t_max;
+  } else if (kExact) {
+    // Three reconstructions, each in its vertex's own frame; encoded values interpolated.
+    float y = 0.0, wsum = 0.0;
+    for (int i = 0; i < 3; ++i) {
+      vec3 li = corner_frame[i] * s.l;
+      if (li.z <= 0.0 || corner_w[i] <= 0.0) continue;
+      uvec2 ti = min(uvec2(sgb_hemisphere_coordinate(li) * float(R)), uvec2(R - 1u));
+      for (uint j = 0u; j < kOctets; ++j) {
+        uvec4 h = texelFetch(map_coeffs, int(corner[i] * kOctets + j));
+        coeff[2u * j] = unpack_low(h);
+        coeff[2u * j + 1u] = unpack_high(h);
+      }
+      y += corner_w[i] * reconstruct(ti.y * R + ti.x);
+      wsum += corner_w[i];
+    }
+    // Outside every vertex's hemisphere: no distance.
+    s.d = wsum > 0.0 ? sgb_decode_distance(y / wsum, params.distance_scale, params.miss_below) : -1.0;
+  } else {
+    uvec2 texel = min(uvec2(map_s * float(R)), uvec2(R - 1u));
+    s.d = sgb_decode_distance(reconstruct(texel.y * R + texel.x), params.distance_scale, params.miss_below);
+  }
+  s.live = s.live && s.d >= 0.0;  // escapes: that light is direct
+  // Project x_k to the screen (inverse of sgb_camera_direction).
+  vec3 dir = x + s.d * s.l - params.camera.eye.xyz;
+  float z = dot(dir, cam_fwd);
+  if (z > 0.0) {
+    float ndc_x = dot(dir, cam_right) / (z * right2), ndc_y = -dot(dir, cam_up) / (z * up2);
+    s.q = ivec2(floor((vec2(ndc_x, ndc_y) * 0.5 + 0.5) * vec2(params.width, params.height)));
+    s.on_screen = s.q.x >= 0 && s.q.y >= 0 && s.q.x < int(params.width) && s.q.y < int(params.height);
+  }
+  return s;
+}
+
+// Stage 2 of sample k: the screen lookup's verdict on the texel lk read at s.q, the fallback, the
+// sum.
+void finish_sample(uint k, GatherSample s, uvec4 lk, inout vec3 sum, inout uint lost, inout uint fell_back,
+                   inout uint queued) {
+  if (!s.live) return;
+  vec3 l = s.l;
+  float d = s.d;
+  vec3 xk = x + d * l;
+  bool found = false;
+  vec3 radiance = vec3(0.0);
+  if (s.on_screen) {
+    // One texel (sg-direct's lookup image): the surface's distance along q's camera ray (0
+    // where nothing was hit), its normal and its diffuse direct light.
+    ivec2 q = s.q;
+    float tq = uintBitsToFloat(lk.x);
+    vec3 pk = params.camera.eye.xyz + tq * sgb_camera_direction(params.camera, uvec2(q), params.width, params.height);
+    if (tq > 0.0 && length(pk - xk) <= params.depth_tolerance * d + 1e-4 &&
+        dot(sgb_oct_decode(unpackSnorm2x16(lk.y)), x - pk) > 1e-3 * length(x - pk)) {
+      found = true;
+      radiance = vec3(unpackHalf2x16(lk.z), unpackHalf2x16(lk.w).x);
+      // A glossy hit's specular light depends on the direction: re-evaluated from the stored SG
+      // parameters (sg-direct's specLobe and specColor) for x_k -> x, not read as stored.
+      if ((kFlags & SGB_INDIRECT_FLAG_GLOSSY) != 0u) {
+        vec4 lobe = imageLoad(direct_spec_lobe, q);
+        if (lobe.w > 0.0) {
+          vec4 color = imageLoad(direct_spec_color, q);
+          uvec4 qt = scene_triangle(triangle_texels, floatBitsToUint(imageLoad(g_geometric, q).w));
+          vec2 quv = imageLoad(g_bary, q).xy;
+          radiance += specular_toward(lobe.xyz, normalize(x - pk), color.rgb, lobe.w, color.a, qt.xyz,
+                                      vec3(1.0 - quv.x - quv.y, quv));
+        }
+      }
+    }
+  }
+  if (kDeferred && !found) {
+    // Queued for indirect-fallback with its throughput; traced there with every lane busy.
+    ++fell_back;
+    queued |= 1u << k;
+    uint i = atomicAdd(queue_header.x, 1u);
+    vec3 t = sample_throughput(l, v, n, n_dot_v, f0, diffuse_albedo, alpha, p_spec, warp) * inv_samples;
+    queue[i] = uvec4((pixel_id << 5u) | k, packSnorm2x16(sgb_oct_encode(l)), packHalf2x16(t.rg), packHalf2x16(vec2(t.b, 0.0)));
+    return;
+  }
+  if (kFallback && !found) {
+    uint hit_tri = s.hit_tri;
+    vec2 hit_uv = s.hit_uv;
+    if (hit_tri == SGB_BVH_INVALID) {
+      float t_max = 1.0 / 0.0;
+      vec3 origin = sgb_offset_ray_origin(x, dot(ng, l) >= 0.0 ? ng : -ng);
+      hit_tri = sgb_trace(sgb_make_ray_query(origin, l, 0.0), t_max, hit_uv, tri, false);
+    }
+    ++fell_back;
+    if (hit_tri == SGB_BVH_INVALID) return;  // the maps said hit, the ray escapes
+    radiance = object_space_radiance(hit_tri, hit_uv, -l);
+    found = true;
+  }
+  if (!found) {
+    ++lost;
+    return;
+  }
+  sum += radiance * sample_throughput(l, v, n, n_dot_v, f0, diffuse_albedo, alpha, p_spec, warp);
+}
+
+uvec4 lookup_texel(GatherSample s) {
+  uvec4 lk = uvec4(0u);
+  if (s.live && s.on_screen) lk = imageLoad(screen_lookup, s.q);
+  return lk;
+}
+
 void main() {
-  ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
+  pixel = ivec2(gl_GlobalInvocationID.xy);
   if (pixel.x >= int(params.width) || pixel.y >= int(params.height)) return;
   // Deferred, indirect-resolve writes direct + indirect; here only the screen's part.
   vec4 direct = kDeferred ? vec4(0.0) : imageLoad(direct_total, pixel);
   vec4 ng_tri = imageLoad(g_geometric, pixel);
-  uint tri = floatBitsToUint(ng_tri.w);
-  if (tri == SGB_BVH_INVALID) {  // background: nothing to gather
-    imageStore(out_indirect, pixel, vec4(0.0));
-    if (kDeferred) imageStore(out_mask, pixel, uvec4(0u));
-    else imageStore(out_combined, pixel, direct);
-    return;
-  }
-  vec3 x = imageLoad(g_position, pixel).xyz;
-  vec3 n = imageLoad(g_normal, pixel).xyz;
   vec4 bary = imageLoad(g_bary, pixel);
+  // Nothing to gather on the background (a: 0), nor where the pixel sees a triangle's back
+  // (bary.z; a: 1): the bake's hemispheres face the vertex normals, the G-buffer's normal is their
+  // normalised interpolation turned toward the camera, so there the pixel sees the unbaked side.
+  // Those lanes run no sample (lavapipe runs both sides of a branch, and every image store is a
+  // loop over the lanes: one exit, one set of stores).
+  tri = floatBitsToUint(ng_tri.w);
+  bool gather = tri != SGB_BVH_INVALID && bary.z <= 0.5;
+  float idle_share = tri == SGB_BVH_INVALID ? 0.0 : 1.0;
+  if (!gather) tri = 0u;
+  ng = ng_tri.xyz;
+  x = imageLoad(g_position, pixel).xyz;
+  n = imageLoad(g_normal, pixel).xyz;
   vec2 uv = bary.xy;
   float w0 = 1.0 - uv.x - uv.y;
   uvec4 st = scene_triangle(triangle_texels, tri);
-  // The bake's hemispheres face the vertex normals; the G-buffer's normal is their normalised
-  // interpolation, turned toward the camera where it sees the back (bary.z): there the pixel sees
-  // the unbaked side.
-  if (bary.z > 0.5) {
-    imageStore(out_indirect, pixel, vec4(0.0, 0.0, 0.0, 1.0));
-    if (kDeferred) imageStore(out_mask, pixel, uvec4(0u));
-    else imageStore(out_combined, pixel, direct);
-    return;
-  }
   SceneMaterial m = scene_material(material_texels, st.w);
   vec3 base = m.base_color_roughness.rgb;
   float roughness = clamp(m.base_color_roughness.a, 0.0, 1.0);
   float metallic = clamp(m.emission_metallic.a, 0.0, 1.0);
-  float alpha = max(roughness * roughness, 1e-3);
-  vec3 f0 = mix(vec3(0.04), base, metallic);
-  vec3 diffuse_albedo = (1.0 - metallic) * base * 0.31830989;
-  vec3 v = sg_safe_normalize(params.camera.eye.xyz - x, n);
-  float n_dot_v = max(dot(n, v), 1e-4);
+  alpha = max(roughness * roughness, 1e-3);
+  f0 = mix(vec3(0.04), base, metallic);
+  diffuse_albedo = (1.0 - metallic) * base * 0.31830989;
+  v = sg_safe_normalize(params.camera.eye.xyz - x, n);
+  n_dot_v = max(dot(n, v), 1e-4);
   // Glossy materials (as sg-direct's: roughness < SGB_GLOSSY_ROUGHNESS or any metallic) also
   // sample their specular lobe: the GGX NDF as an SG warped to the incident domain.
-  float p_spec = 0.0;
-  SgWarpedNdf warp = SgWarpedNdf(n, 1.0);
+  p_spec = 0.0;
+  warp = SgWarpedNdf(n, 1.0);
   if (kGlossySampling && (roughness < SGB_GLOSSY_ROUGHNESS || metallic > 0.0)) {
     p_spec = 0.5;
     warp = sg_warp_ndf(n, v, n_dot_v, sg_ndf_lobe(alpha).x);
@@ -155,157 +349,39 @@ void main() {
       coeff[2u * j] = w0 * unpack_low(h0) + uv.x * unpack_low(h1) + uv.y * unpack_low(h2);
       coeff[2u * j + 1u] = w0 * unpack_high(h0) + uv.x * unpack_high(h1) + uv.y * unpack_high(h2);
     }
-  mat3 shading = sgb_vertex_frame(n);
-  mat3 to_local = transpose(shading);
-  uvec3 corner = st.xyz;
-  vec3 corner_w = vec3(w0, uv.x, uv.y);
-  mat3 corner_frame[3];
+  shading = sgb_vertex_frame(n);
+  to_local = transpose(shading);
+  corner = st.xyz;
+  corner_w = vec3(w0, uv.x, uv.y);
   if (kExact && !kTraceAll)
     for (int i = 0; i < 3; ++i) corner_frame[i] = transpose(sgb_vertex_frame(scene_vertex_normal(vertex_texels, corner[i])));
 
-  vec3 right = params.camera.right.xyz, up = params.camera.up.xyz, fwd = params.camera.forward.xyz;
-  float right2 = dot(right, right), up2 = dot(up, up);
-  uint pixel_id = uint(pixel.y) * params.width + uint(pixel.x);
+  cam_right = params.camera.right.xyz;
+  cam_up = params.camera.up.xyz;
+  cam_fwd = params.camera.forward.xyz;
+  right2 = dot(cam_right, cam_right);
+  up2 = dot(cam_up, cam_up);
+  pixel_id = uint(pixel.y) * params.width + uint(pixel.x);
   uint ph = pcg_hash(pixel_id ^ pcg_hash(params.seed));
-  vec2 shift = vec2(unit_float(ph), unit_float(pcg_hash(ph)));
-  uint R = params.resolution;
+  shift = vec2(unit_float(ph), unit_float(pcg_hash(ph)));
   vec3 sum = vec3(0.0);
   uint lost = 0u, fell_back = 0u, queued = 0u;
-  float inv = 1.0 / float(params.samples);
-  for (uint k = 0u; k < params.samples; ++k) {
-    vec2 sq = square_sample(k, shift);
-    // Cosine-weighted: the concentric disk lifted to the hemisphere (Malley). Its texel follows
-    // without inverse trigonometry: the equal-area map's disk point l.xy / sqrt(1 + z) has the
-    // disk point's angle, and the concentric map is radially linear, so the map coordinate is
-    // the square point pulled toward the centre by 1 / sqrt(1 + z). Uniform: the equal-area map
-    // itself, whose coordinate is the square point.
-    vec3 local;
-    vec2 map_s;
-    if (kUniform) {
-      local = sgb_hemisphere_direction(sq);
-      map_s = sq;
-    } else {
-      vec2 d = sgb_square_to_disk(sq);
-      local = vec3(d, sqrt(max(1.0 - dot(d, d), 0.0)));
-      map_s = 0.5 + (sq - 0.5) * inversesqrt(1.0 + local.z);
-    }
-    vec3 l = shading * local;
-    // Glossy pixels: with probability p_spec from the BRDF's SG lobe (the warped NDF, vMF
-    // sampling) instead; every sample is weighted by the mixture's pdf (one-sample balance
-    // heuristic), so both halves stay unbiased.
-    if (kGlossySampling && p_spec > 0.0) {
-      uint h = pcg_hash(pixel_id ^ pcg_hash(k * 0x9E3779B9u + params.seed));
-      if (unit_float(pcg_hash(h ^ 0x68E31DA4u)) < p_spec) {
-        l = sg_sample_vmf(warp.axis, warp.sharpness, vec2(unit_float(h), unit_float(pcg_hash(h))));
-        local = to_local * l;
-        map_s = sgb_hemisphere_coordinate(local);
-      }
-    }
-    if (local.z <= 0.0) continue;  // below the surface: no light reflected, no baked distance
-    vec3 origin = sgb_offset_ray_origin(x, dot(ng_tri.xyz, l) >= 0.0 ? ng_tri.xyz : -ng_tri.xyz);
-    uint hit_tri = SGB_BVH_INVALID;
-    vec2 hit_uv = vec2(0.0);
-    float d;
-    if (kTraceAll) {
-      float t_max = 1.0 / 0.0;
-      hit_tri = sgb_trace(sgb_make_ray_query(origin, l, 0.0), t_max, hit_uv, tri, false);
-      if (hit_tri == SGB_BVH_INVALID) continue;  // escapes: that light is direct
-      d = t_max;
-    } else {
-      if (kExact) {
-        // Three reconstructions, each in its vertex's own frame; encoded values interpolated.
-        float y = 0.0, wsum = 0.0;
-        for (int i = 0; i < 3; ++i) {
-          vec3 li = corner_frame[i] * l;
-          if (li.z <= 0.0 || corner_w[i] <= 0.0) continue;
-          uvec2 ti = min(uvec2(sgb_hemisphere_coordinate(li) * float(R)), uvec2(R - 1u));
-          uint t = ti.y * R + ti.x;
-          float yi = texelFetch(map_mean, int(t)).x;
-          uint row = t * kOctets, crow = corner[i] * kOctets;
-          for (uint j = 0u; j < kOctets; ++j) {
-            uvec4 b = texelFetch(map_basis, int(row + j)), cc = texelFetch(map_coeffs, int(crow + j));
-            yi += dot(unpack_low(b), unpack_low(cc)) + dot(unpack_high(b), unpack_high(cc));
-          }
-          y += corner_w[i] * yi;
-          wsum += corner_w[i];
-        }
-        if (wsum <= 0.0) continue;  // outside every vertex's hemisphere
-        d = sgb_decode_distance(y / wsum, params.distance_scale, params.miss_below);
-      } else {
-        uvec2 texel = min(uvec2(map_s * float(R)), uvec2(R - 1u));
-        uint t = texel.y * R + texel.x;
-        float y = texelFetch(map_mean, int(t)).x;
-        uint row = t * kOctets;
-        for (uint j = 0u; j < kOctets; ++j) {
-          uvec4 b = texelFetch(map_basis, int(row + j));
-          y += dot(unpack_low(b), coeff[2u * j]) + dot(unpack_high(b), coeff[2u * j + 1u]);
-        }
-        d = sgb_decode_distance(y, params.distance_scale, params.miss_below);
-      }
-      if (d < 0.0) continue;  // escapes: that light is direct
-    }
-    vec3 xk = x + d * l;
-    // Project x_k to the screen (inverse of sgb_camera_direction).
-    vec3 dir = xk - params.camera.eye.xyz;
-    float z = dot(dir, fwd);
-    bool found = false;
-    vec3 radiance = vec3(0.0);
-    if (z > 0.0) {
-      float ndc_x = dot(dir, right) / (z * right2), ndc_y = -dot(dir, up) / (z * up2);
-      ivec2 q = ivec2(floor((vec2(ndc_x, ndc_y) * 0.5 + 0.5) * vec2(params.width, params.height)));
-      if (q.x >= 0 && q.y >= 0 && q.x < int(params.width) && q.y < int(params.height)) {
-        // One texel (sg-direct's lookup image): the surface's distance along q's camera ray (0
-        // where nothing was hit), its normal and its diffuse direct light.
-        uvec4 lk = imageLoad(screen_lookup, q);
-        float tq = uintBitsToFloat(lk.x);
-        vec3 pk = params.camera.eye.xyz + tq * sgb_camera_direction(params.camera, uvec2(q), params.width, params.height);
-        if (tq > 0.0 && length(pk - xk) <= params.depth_tolerance * d + 1e-4 &&
-            dot(sgb_oct_decode(unpackSnorm2x16(lk.y)), x - pk) > 1e-3 * length(x - pk)) {
-          found = true;
-          radiance = vec3(unpackHalf2x16(lk.z), unpackHalf2x16(lk.w).x);
-          // A glossy hit's specular light depends on the direction: re-evaluated from the stored SG
-          // parameters (sg-direct's specLobe and specColor) for x_k -> x, not read as stored.
-          if ((kFlags & SGB_INDIRECT_FLAG_GLOSSY) != 0u) {
-            vec4 lobe = imageLoad(direct_spec_lobe, q);
-            if (lobe.w > 0.0) {
-              vec4 color = imageLoad(direct_spec_color, q);
-              uvec4 qt = scene_triangle(triangle_texels, floatBitsToUint(imageLoad(g_geometric, q).w));
-              vec2 quv = imageLoad(g_bary, q).xy;
-              radiance += specular_toward(lobe.xyz, normalize(x - pk), color.rgb, lobe.w, color.a, qt.xyz,
-                                          vec3(1.0 - quv.x - quv.y, quv));
-            }
-          }
-        }
-      }
-    }
-    if (kDeferred && !found) {
-      // Queued for indirect-fallback with its throughput; traced there with every lane busy.
-      ++fell_back;
-      queued |= 1u << k;
-      uint i = atomicAdd(queue_header.x, 1u);
-      vec3 t = sample_throughput(l, v, n, n_dot_v, f0, diffuse_albedo, alpha, p_spec, warp) * inv;
-      queue[i] = uvec4((pixel_id << 5u) | k, packSnorm2x16(sgb_oct_encode(l)), packHalf2x16(t.rg), packHalf2x16(vec2(t.b, 0.0)));
-      continue;
-    }
-    if (kFallback && !found) {
-      if (hit_tri == SGB_BVH_INVALID) {
-        float t_max = 1.0 / 0.0;
-        hit_tri = sgb_trace(sgb_make_ray_query(origin, l, 0.0), t_max, hit_uv, tri, false);
-      }
-      ++fell_back;
-      if (hit_tri == SGB_BVH_INVALID) continue;  // the maps said hit, the ray escapes
-      radiance = object_space_radiance(hit_tri, hit_uv, -l);
-      found = true;
-    }
-    if (!found) {
-      ++lost;
-      continue;
-    }
-    sum += radiance * sample_throughput(l, v, n, n_dot_v, f0, diffuse_albedo, alpha, p_spec, warp);
+  inv_samples = 1.0 / float(params.samples);
+  // Software-pipelined: sample k's lookup texel is read before sample k + 1 is prepared, so the
+  // read's cache miss overlaps that work instead of stalling the sample that needs it.
+  uint samples = gather ? params.samples : 0u;
+  GatherSample cur = prepare_sample(0u);
+  for (uint k = 0u; k + 1u < samples; ++k) {
+    uvec4 lk = lookup_texel(cur);
+    GatherSample next = prepare_sample(k + 1u);
+    finish_sample(k, cur, lk, sum, lost, fell_back, queued);
+    cur = next;
   }
-  vec3 indirect = sum * inv;
+  if (samples > 0u) finish_sample(samples - 1u, cur, lookup_texel(cur), sum, lost, fell_back, queued);
+  vec3 indirect = sum * inv_samples;
   if (kDeferred) imageStore(out_mask, pixel, uvec4(queued));
   // a: the share of samples that fell back (with the fallback) or were lost (paper mode).
-  imageStore(out_indirect, pixel, vec4(indirect, float(kFallback ? fell_back : lost) * inv));
+  if (kStoreIndirect)
+    imageStore(out_indirect, pixel, vec4(indirect, gather ? float(kFallback ? fell_back : lost) * inv_samples : idle_share));
   if (!kDeferred) imageStore(out_combined, pixel, vec4(direct.rgb + indirect, direct.a));
 }

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "frame/distance_rows.h"
 #include "passes/copy_passes.h"
 #include "core/error.h"
 #include "core/log.h"
@@ -217,15 +218,14 @@ void FrameRenderer::set_distance_maps(uint32_t resolution, uint32_t terms, float
     throw InputError(fmt::format("the bake has {} distance PCA terms; the indirect pass reads at most {}: rebake with "
                                  "--terms {} or fewer",
                                  terms, passes::kMaxDistanceTerms, passes::kMaxDistanceTerms));
-  // Half floats, a texel's values (a vertex's coefficients) together and padded to a multiple of 8:
-  // the gather reads them as uvec4s of 8 halves.
+  // A vertex's coefficients as half floats, padded to a multiple of 8: the gather reads them as
+  // uvec4s of 8 halves. A texel's basis values and mean as one row (frame/distance_rows.h).
   const uint32_t padded = (terms + 7) / 8 * 8;
   const std::vector<float> transposed = texel_major(eigenvectors, terms, texels);
-  const std::vector<uint32_t> basis = pack_halves(pad_rows(transposed, terms, padded));
+  const std::vector<uint32_t> rows = pack_distance_rows(pad_rows(transposed, terms, padded), mean, padded);
   const std::vector<uint32_t> coeffs = pack_halves(pad_rows(coefficients, terms, padded));
-  map_mean_ = passes::PersistentBuffer::upload(executor_, "map-mean", mean.data(), mean.size_bytes(), VK_FORMAT_R32_SFLOAT);
-  map_basis_ = passes::PersistentBuffer::upload(executor_, "map-basis", basis.data(), basis.size() * sizeof(uint32_t),
-                                                VK_FORMAT_R32G32B32A32_UINT);
+  map_rows_ = passes::PersistentBuffer::upload(executor_, "map-rows", rows.data(), rows.size() * sizeof(uint32_t),
+                                               VK_FORMAT_R32G32B32A32_UINT);
   map_coefficients_ = passes::PersistentBuffer::upload(executor_, "map-coefficients", coeffs.data(),
                                                        coeffs.size() * sizeof(uint32_t), VK_FORMAT_R32G32B32A32_UINT);
   map_resolution_ = resolution;
@@ -257,8 +257,7 @@ void FrameRenderer::set_scene(const Scene& scene, const BvhBuildOptions& bvh_opt
   }
   vertex_count_ = uint32_t(scene.positions.size());
   scene_diagonal_ = glm::length(scene.bounds_max - scene.bounds_min);
-  map_mean_.reset();
-  map_basis_.reset();
+  map_rows_.reset();
   map_coefficients_.reset();
 }
 
@@ -287,7 +286,7 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
   std::optional<VisTableKey> pending_key;  // what the table will hold if this graph runs vertex-visibility
   FrameResult result;
   const bool indirect = s.shading == Shading::Indirect || s.shading == Shading::Combined;
-  if (indirect && !map_mean_)
+  if (indirect && !map_rows_)
     throw Error("FrameRenderer::render: indirect shading without distance maps; call set_distance_maps first");
   if (indirect && (!vis_mean_ || !s.shadows))
     throw Error("FrameRenderer::render: indirect shading needs the bake's visibility (set_visibility, shadows on)");
@@ -376,11 +375,12 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
       ip.glossy_materials = any_glossy_;
       ip.uniform = s.uniform_hemisphere;
       ip.deferred_fallback = s.deferred_fallback;
+      ip.write_indirect = s.shading == Shading::Indirect || s.read_indirect_aovs;
       ip.env_rotation_deg = s.env_rotation_deg;
       ip.lobe_count = lobe_count_;
       ip.env_intensity = s.env_intensity;
-      const passes::DistanceMapBuffers maps{map_mean_->import(g), map_basis_->import(g), map_coefficients_->import(g),
-                                            map_mean_->texel_view(), map_basis_->texel_view(), map_coefficients_->texel_view(), map_resolution_, map_terms_, map_scale_, map_miss_below_};
+      const passes::DistanceMapBuffers maps{map_rows_->import(g), map_coefficients_->import(g), map_rows_->texel_view(),
+                                            map_coefficients_->texel_view(), map_resolution_, map_terms_, map_scale_, map_miss_below_};
       const passes::IndirectOutputs io = passes::add_indirect_gather_pass(
           g, {scene, maps, primary.position, primary.normal, primary.geometric, primary.barycentrics, direct.lookup, direct.total, irradiance,
               lobes, table, table_texels, direct.spec_lobe, direct.spec_color},

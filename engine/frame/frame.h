@@ -150,7 +150,7 @@ class FrameRenderer {
   std::vector<float> lobe_sharpness_;  // the uploaded lobes' (sorted, sharpest first)
   uint32_t lobe_count_ = 0;
   std::unique_ptr<passes::PersistentBuffer> vis_mean_, vis_basis_, vis_coefficients_, dummy_;
-  std::unique_ptr<passes::PersistentBuffer> map_mean_, map_basis_, map_coefficients_;
+  std::unique_ptr<passes::PersistentBuffer> map_rows_, map_coefficients_;
   uint32_t map_resolution_ = 0, map_terms_ = 0;
   float map_scale_ = 0.0f, map_miss_below_ = 0.0f, scene_diagonal_ = 0.0f;
   uint32_t vis_resolution_ = 0, vis_terms_ = 0;

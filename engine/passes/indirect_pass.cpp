@@ -39,7 +39,8 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
   // The variant is compiled in (specialization constants), not branched on.
   const uint32_t flags = (deferred ? SGB_INDIRECT_FLAG_DEFERRED : 0u) | (p.fallback ? SGB_INDIRECT_FLAG_FALLBACK : 0u) | (p.trace_all ? SGB_INDIRECT_FLAG_TRACE_ALL : 0u) |
                          (p.exact ? SGB_INDIRECT_FLAG_EXACT : 0u) | (p.specular_sampling ? 0u : SGB_INDIRECT_FLAG_COSINE_ONLY) |
-                         (p.glossy_materials ? SGB_INDIRECT_FLAG_GLOSSY : 0u) | (p.uniform ? SGB_INDIRECT_FLAG_UNIFORM : 0u);
+                         (p.glossy_materials ? SGB_INDIRECT_FLAG_GLOSSY : 0u) | (p.uniform ? SGB_INDIRECT_FLAG_UNIFORM : 0u) |
+                         (!deferred && !p.write_indirect ? SGB_INDIRECT_FLAG_COMBINED_ONLY : 0u);
   const vk::Specialization spec{(in.maps.terms + 7) / 8, flags};
   push.env_intensity = p.env_intensity;
   const gpu::EnvironmentLookup rotation = environment_lookup(1, 1, p.env_rotation_deg, p.env_intensity);
@@ -58,11 +59,10 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
     b.read(in.scene.vertices, Access::SampledRead);
     b.read(in.scene.triangles, Access::SampledRead);
     b.read(in.scene.materials, Access::SampledRead);
-    b.read(in.maps.mean, Access::SampledRead);
     BufferHandle lobes = b.read(in.lobes, Access::UniformRead);
     b.read(in.table, Access::SampledRead);
     ImageHandle spec_lobe = b.read(in.spec_lobe), spec_color = b.read(in.spec_color);
-    b.read(in.maps.basis, Access::SampledRead);
+    b.read(in.maps.rows, Access::SampledRead);
     b.read(in.maps.coefficients, Access::SampledRead);
     ImageHandle position = b.read(in.position), normal = b.read(in.normal), geometric = b.read(in.geometric),
                 bary = b.read(in.barycentrics), lookup = b.read(in.lookup), direct = b.read(in.direct);
@@ -78,22 +78,23 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
       queue = b.write(b.create("indirect-fallback-queue", BufferDesc{32, false}), Access::StorageReadWrite);
       mask = b.write(b.create("indirect-fallback-mask", ImageDesc{1, 1, ImageFormat::R32UI}));
     }
-    const ImageHandle indirect_image = deferred ? partial : b.write(b.create("indirect-radiance", desc));
+    const ImageHandle indirect_image = deferred          ? partial
+                                       : p.write_indirect ? b.write(b.create("indirect-radiance", desc))
+                                                          : b.write(b.create("indirect-radiance", ImageDesc{1, 1, ImageFormat::RGBA32F}));
     // Deferred, the gather writes no combined image (indirect-resolve does): the binding gets the
     // partial image's view, which the compiled shader never stores to through it.
     const ImageHandle combined_image = deferred ? partial : b.write(b.create("combined-radiance", desc));
     if (!deferred) {
-      out.indirect = indirect_image;
+      if (p.write_indirect) out.indirect = indirect_image;  // else a 1x1 stand-in the shader never stores to
       out.combined = combined_image;
     }
     return [=, q = queue, m = mask, indirect_image = indirect_image, combined_image = combined_image, nodes = in.scene.bvh.node_texels, tris = in.scene.bvh.triangle_texels,
-                scene = in.scene, table = in.table_texels, mean = in.maps.mean_texels, basis = in.maps.basis_texels, coeffs = in.maps.coefficient_texels](PassContext& ctx) {
+                scene = in.scene, table = in.table_texels, rows = in.maps.row_texels, coeffs = in.maps.coefficient_texels](PassContext& ctx) {
       static const vk::BindingDecl bindings[] = {
           {SGB_INDIRECT_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_INDIRECT_BINDING_TRIANGLES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_INDIRECT_BINDING_MATERIALS, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
-          {SGB_INDIRECT_BINDING_MEAN, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
-          {SGB_INDIRECT_BINDING_BASIS, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_INDIRECT_BINDING_ROWS, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_INDIRECT_BINDING_COEFFS, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_INDIRECT_BINDING_POSITION, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_INDIRECT_BINDING_NORMAL, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
@@ -120,8 +121,7 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
                              .uniform_texel_buffer(SGB_INDIRECT_BINDING_VERTICES, scene.vertex_texels)
                              .uniform_texel_buffer(SGB_INDIRECT_BINDING_TRIANGLES, scene.triangle_texels)
                              .uniform_texel_buffer(SGB_INDIRECT_BINDING_MATERIALS, scene.material_texels)
-                             .uniform_texel_buffer(SGB_INDIRECT_BINDING_MEAN, mean)
-                             .uniform_texel_buffer(SGB_INDIRECT_BINDING_BASIS, basis)
+                             .uniform_texel_buffer(SGB_INDIRECT_BINDING_ROWS, rows)
                              .uniform_texel_buffer(SGB_INDIRECT_BINDING_COEFFS, coeffs)
                              .storage_image(SGB_INDIRECT_BINDING_POSITION, ctx.view(position))
                              .storage_image(SGB_INDIRECT_BINDING_NORMAL, ctx.view(normal))

@@ -13,12 +13,10 @@
 namespace sgb::passes {
 
 struct DistanceMapBuffers {
-  graph::BufferHandle mean;          // float[T]
-  graph::BufferHandle basis;         // float[T][N_D]: a texel's N_D values together
-  graph::BufferHandle coefficients;  // float[V][N_D padded to a multiple of 4]
-  VkBufferView mean_texels = VK_NULL_HANDLE;          // R32F texel view of mean
-  VkBufferView basis_texels = VK_NULL_HANDLE;         // RGBA32F texel view of basis
-  VkBufferView coefficient_texels = VK_NULL_HANDLE;   // RGBA32F texel view of coefficients
+  graph::BufferHandle rows;          // a texel's basis values and mean (frame/distance_rows.h)
+  graph::BufferHandle coefficients;  // half[V][N_D padded to a multiple of 8]
+  VkBufferView row_texels = VK_NULL_HANDLE;          // RGBA32UI texel view of rows
+  VkBufferView coefficient_texels = VK_NULL_HANDLE;  // RGBA32UI texel view of coefficients
   uint32_t resolution = 0;           // R
   uint32_t terms = 0;                // N_D, at most kMaxDistanceTerms
   float distance_scale = 0.0f;       // the encoding's s
@@ -59,6 +57,9 @@ struct IndirectParams {
   // With the fallback and N_s <= 32: queue the samples the screen lacks and trace them in their
   // own pass, every lane busy (false: trace them in place, a check and the way for larger N_s).
   bool deferred_fallback = true;
+  // The indirect image is read (mode indirect, its AOVs). False, and not deferred: the gather
+  // stores only the combined image, and IndirectOutputs::indirect stays invalid.
+  bool write_indirect = true;
   float env_intensity = 1.0f;
   float env_rotation_deg = 0.0f;
   uint32_t lobe_count = 0;

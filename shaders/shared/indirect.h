@@ -28,9 +28,13 @@
 #define SGB_INDIRECT_BINDING_VERTICES 0     // SceneVertex[], read
 #define SGB_INDIRECT_BINDING_TRIANGLES 1    // SceneTriangle[], read
 #define SGB_INDIRECT_BINDING_MATERIALS 2    // SceneMaterial[], read
-#define SGB_INDIRECT_BINDING_MEAN 3         // float[T]: the maps' mean (encoded distances)
-#define SGB_INDIRECT_BINDING_BASIS 4        // float[T][N_D]: eigenvectors, a texel's N_D values together
-#define SGB_INDIRECT_BINDING_COEFFS 5       // float[V][N_D]
+// Binding 3 (the maps' mean) is gone: the mean is in the rows.
+// A texel's row (frame/distance_rows.h; RGBA32UI texels): its N_D basis values (the eigenvectors'
+// values there, padded with zeros to a multiple of 8) as signed bytes, four to a word, the lowest
+// first, in units of the row's scale; then the maps' mean there (float bits), the scale (float
+// bits), zero words up to a multiple of 4. One sample reads one row: 64 bytes at N_D 48.
+#define SGB_INDIRECT_BINDING_ROWS 4
+#define SGB_INDIRECT_BINDING_COEFFS 5       // half[V][N_D padded to a multiple of 8], RGBA32UI texels of 8 halves
 #define SGB_INDIRECT_BINDING_POSITION 6     // gbuffer-position, read
 #define SGB_INDIRECT_BINDING_NORMAL 7       // gbuffer-normal, read
 #define SGB_INDIRECT_BINDING_GEOMETRIC 8    // gbuffer-geometric, read
@@ -63,6 +67,8 @@
 #define SGB_INDIRECT_FLAG_UNIFORM 32u     // uniform instead of cosine-weighted hemisphere sampling (the paper's choice)
 #define SGB_INDIRECT_FLAG_DEFERRED 64u    // with FALLBACK: the samples the screen lacks are queued for the
                                           // indirect-fallback pass instead of traced in place (below)
+#define SGB_INDIRECT_FLAG_COMBINED_ONLY 128u  // not deferred: only the combined image is stored (nothing reads the
+                                              // indirect one; each image store costs ~4 ms at 512x512 on lavapipe)
 
 // The deferred fallback (N_s <= 32): indirect-gather appends each sample its screen lookup missed
 // to a queue (uvec4: pixel << 5 | k, the direction octahedral-encoded as two snorm16, the sample's
