@@ -27,6 +27,7 @@ const bool kExact = (kFlags & SGB_INDIRECT_FLAG_EXACT) != 0u;
 const bool kGlossySampling = (kFlags & (SGB_INDIRECT_FLAG_GLOSSY | SGB_INDIRECT_FLAG_COSINE_ONLY)) == SGB_INDIRECT_FLAG_GLOSSY;
 const bool kUniform = (kFlags & SGB_INDIRECT_FLAG_UNIFORM) != 0u;
 const bool kStoreIndirect = (kFlags & SGB_INDIRECT_FLAG_COMBINED_ONLY) == 0u;
+const bool kBackground = (kFlags & SGB_INDIRECT_FLAG_BACKGROUND) != 0u;
 
 layout(binding = SGB_INDIRECT_BINDING_VERTICES) uniform samplerBuffer vertex_texels;
 layout(binding = SGB_INDIRECT_BINDING_TRIANGLES) uniform usamplerBuffer triangle_texels;
@@ -64,14 +65,22 @@ layout(push_constant, std430) uniform Params { IndirectParams params; };
 // f cos / pdf of sample direction l: the glTF BRDF (diffuse under the dielectric layer plus the
 // exact GGX D V F) over the sampling pdf (cosine cos / pi, uniform 1 / (2 pi), or the glossy
 // mixture's with the warped NDF's vMF).
+// (Written with few divisions: lavapipe's divider, not its adders, limits this loop. The half
+// vector by one reciprocal square root; D V, gltf_brdf.glsl's ggx_ndf times smith_visibility, by
+// one division.)
 vec3 sample_throughput(vec3 l, vec3 v, vec3 n, float n_dot_v, vec3 f0, vec3 diffuse_albedo, float alpha, float p_spec,
                        SgWarpedNdf warp) {
-  vec3 hv = sg_safe_normalize(v + l, n);
+  vec3 vl = v + l;
+  float vl2 = dot(vl, vl);
+  vec3 hv = vl2 > 1e-30 ? vl * inversesqrt(vl2) : n;
   float n_dot_l = max(dot(n, l), 0.0);
   float n_dot_h = clamp(dot(n, hv), 0.0, 1.0);
   float v_dot_h = clamp(dot(v, hv), 0.0, 1.0);
-  vec3 f = (vec3(1.0) - schlick(vec3(0.04), v_dot_h)) * diffuse_albedo +
-           schlick(f0, v_dot_h) * (ggx_ndf(n_dot_h, alpha) * smith_visibility(n_dot_l, n_dot_v, alpha));
+  float a2 = alpha * alpha;
+  float denom = n_dot_h * n_dot_h * (a2 - 1.0) + 1.0;
+  float smith = n_dot_l * sqrt(n_dot_v * n_dot_v * (1.0 - a2) + a2) + n_dot_v * sqrt(n_dot_l * n_dot_l * (1.0 - a2) + a2);
+  float dv = smith > 0.0 ? (a2 * 0.15915494) / (denom * denom * smith) : 0.0;  // a2 / pi / denom^2 * 0.5 / smith
+  vec3 f = (vec3(1.0) - schlick(vec3(0.04), v_dot_h)) * diffuse_albedo + schlick(f0, v_dot_h) * dv;
   float weight = kUniform ? 6.28318531 * n_dot_l : 3.14159265;
   if (kGlossySampling && p_spec > 0.0) {
     float p_hemi = kUniform ? 0.15915494 : n_dot_l * 0.31830989;
@@ -92,20 +101,26 @@ const uint kRowTexels = (kWords + 2u + 3u) / 4u;  // then the mean and the scale
 // The coefficients a reconstruction reads: the pixel's interpolated ones (fast), a vertex's (exact).
 vec4 coeff[2u * kOctets];
 
-// Texel t's encoded distance: its mean plus its basis row against the coefficients in coeff
-// (word w of the row against coeff[w]).
-float reconstruct(uint t) {
-  float acc = 0.0, mean = 0.0, scale = 0.0;
-  for (uint r = 0u; r < kRowTexels; ++r) {
-    uvec4 b = texelFetch(map_rows, int(t * kRowTexels + r));
+// A texel's row, fetched one stage before the reconstruction that reads it (the fast variant
+// fetches the next sample's row before it finishes the current sample).
+uvec4 row[kRowTexels];
+void fetch_row(uint t) {
+  for (uint r = 0u; r < kRowTexels; ++r) row[r] = texelFetch(map_rows, int(t * kRowTexels + r));
+}
+
+// The fetched row's encoded distance: its mean plus its basis values against the coefficients in
+// coeff (word w against coeff[w]).
+float row_distance() {
+  vec4 acc = vec4(0.0);  // fma: lavapipe fuses only what is written as fma
+  float mean = 0.0, scale = 0.0;
+  for (uint r = 0u; r < kRowTexels; ++r)
     for (uint i = 0u; i < 4u; ++i) {
       uint w = 4u * r + i;
-      if (w < kWords) acc += dot(unpack_bytes(b[i]), coeff[w]);
-      else if (w == kWords) mean = uintBitsToFloat(b[i]);
-      else if (w == kWords + 1u) scale = uintBitsToFloat(b[i]);
+      if (w < kWords) acc = fma(unpack_bytes(row[r][i]), coeff[w], acc);
+      else if (w == kWords) mean = uintBitsToFloat(row[r][i]);
+      else if (w == kWords + 1u) scale = uintBitsToFloat(row[r][i]);
     }
-  }
-  return mean + scale * acc;
+  return mean + scale * ((acc.x + acc.y) + (acc.z + acc.w));
 }
 
 uint pcg_hash(uint v) {
@@ -114,14 +129,6 @@ uint pcg_hash(uint v) {
   return (word >> 22u) ^ word;
 }
 float unit_float(uint h) { return float(h >> 8u) * (1.0 / 16777216.0); }
-
-// Point k of the pixel's N_s points on the unit square: the Hammersley set (k + 1/2) / N_s against
-// the radical inverse of k, shifted by the pixel's random offset modulo 1 (Cranley-Patterson
-// rotation): every point is uniform on the square, and the set stays stratified.
-vec2 square_sample(uint k, vec2 shift) {
-  vec2 u = vec2((float(k) + 0.5) / float(params.samples), float(bitfieldReverse(k)) * 2.3283064e-10) + shift;
-  return u - floor(u);
-}
 
 // The pixel's state, set once in main; both stages of every sample read it.
 ivec2 pixel;
@@ -138,8 +145,17 @@ vec3 corner_w;
 mat3 corner_frame[3];
 vec2 shift;
 vec3 cam_right, cam_up, cam_fwd;
-float right2, up2;
+vec2 inv_size;
+float inv_right2, inv_up2;
 float inv_samples;
+
+// Point k of the pixel's N_s points on the unit square: the Hammersley set (k + 1/2) / N_s against
+// the radical inverse of k, shifted by the pixel's random offset modulo 1 (Cranley-Patterson
+// rotation): every point is uniform on the square, and the set stays stratified.
+vec2 square_sample(uint k, vec2 shift) {
+  vec2 u = vec2((float(k) + 0.5) * inv_samples, float(bitfieldReverse(k)) * 2.3283064e-10) + shift;
+  return u - floor(u);
+}
 
 // A sample between its two stages: its direction, the hit distance, the hit's pixel.
 struct GatherSample {
@@ -152,9 +168,8 @@ struct GatherSample {
   vec2 hit_uv;
 };
 
-// Stage 1 of sample k: its direction, its hit distance from the maps (or the BVH), and where
-// x_k = x + d l lands on the screen.
-GatherSample prepare_sample(uint k) {
+// Stage 1 of sample k: its direction (and, fast variant, its map texel's row fetched).
+GatherSample prepare_direction(uint k) {
   GatherSample s;
   s.q = ivec2(0);
   s.on_screen = false;
@@ -191,6 +206,17 @@ GatherSample prepare_sample(uint k) {
   }
   // Below the surface: no light reflected, no baked distance.
   s.live = local.z > 0.0;
+  if (!kTraceAll && !kExact) {
+    uint R = params.resolution;
+    uvec2 texel = min(uvec2(map_s * float(R)), uvec2(R - 1u));
+    fetch_row(texel.y * R + texel.x);
+  }
+  return s;
+}
+
+// Stage 2: its hit distance from the maps (or the BVH), and where x_k = x + d l lands on the
+// screen.
+void prepare_hit(inout GatherSample s) {
   uint R = params.resolution;
   if (kTraceAll) {
     float t_max = 1.0 / 0.0;
@@ -209,28 +235,28 @@ GatherSample prepare_sample(uint k) {
         coeff[2u * j] = unpack_low(h);
         coeff[2u * j + 1u] = unpack_high(h);
       }
-      y += corner_w[i] * reconstruct(ti.y * R + ti.x);
+      fetch_row(ti.y * R + ti.x);
+      y += corner_w[i] * row_distance();
       wsum += corner_w[i];
     }
     // Outside every vertex's hemisphere: no distance.
     s.d = wsum > 0.0 ? sgb_decode_distance(y / wsum, params.distance_scale, params.miss_below) : -1.0;
   } else {
-    uvec2 texel = min(uvec2(map_s * float(R)), uvec2(R - 1u));
-    s.d = sgb_decode_distance(reconstruct(texel.y * R + texel.x), params.distance_scale, params.miss_below);
+    s.d = sgb_decode_distance(row_distance(), params.distance_scale, params.miss_below);
   }
   s.live = s.live && s.d >= 0.0;  // escapes: that light is direct
   // Project x_k to the screen (inverse of sgb_camera_direction).
   vec3 dir = x + s.d * s.l - params.camera.eye.xyz;
   float z = dot(dir, cam_fwd);
   if (z > 0.0) {
-    float ndc_x = dot(dir, cam_right) / (z * right2), ndc_y = -dot(dir, cam_up) / (z * up2);
+    float iz = 1.0 / z;
+    float ndc_x = dot(dir, cam_right) * (iz * inv_right2), ndc_y = -dot(dir, cam_up) * (iz * inv_up2);
     s.q = ivec2(floor((vec2(ndc_x, ndc_y) * 0.5 + 0.5) * vec2(params.width, params.height)));
     s.on_screen = s.q.x >= 0 && s.q.y >= 0 && s.q.x < int(params.width) && s.q.y < int(params.height);
   }
-  return s;
 }
 
-// Stage 2 of sample k: the screen lookup's verdict on the texel lk read at s.q, the fallback, the
+// Stage 3 of sample k: the screen lookup's verdict on the texel lk read at s.q, the fallback, the
 // sum.
 void finish_sample(uint k, GatherSample s, uvec4 lk, inout vec3 sum, inout uint lost, inout uint fell_back,
                    inout uint queued) {
@@ -245,9 +271,19 @@ void finish_sample(uint k, GatherSample s, uvec4 lk, inout vec3 sum, inout uint 
     // where nothing was hit), its normal and its diffuse direct light.
     ivec2 q = s.q;
     float tq = uintBitsToFloat(lk.x);
-    vec3 pk = params.camera.eye.xyz + tq * sgb_camera_direction(params.camera, uvec2(q), params.width, params.height);
-    if (tq > 0.0 && length(pk - xk) <= params.depth_tolerance * d + 1e-4 &&
-        dot(sgb_oct_decode(unpackSnorm2x16(lk.y)), x - pk) > 1e-3 * length(x - pk)) {
+    // q's camera ray (sgb_camera_direction's) and the texel's normal (sgb_oct_decode's), each
+    // normalised by one reciprocal square root; the facing test needs no unit normal.
+    vec2 ndc = (vec2(q) + 0.5) * inv_size * 2.0 - 1.0;
+    vec3 ray = cam_fwd + ndc.x * cam_right - ndc.y * cam_up;
+    vec3 pk = params.camera.eye.xyz + (tq * inversesqrt(dot(ray, ray))) * ray;
+    vec2 e = unpackSnorm2x16(lk.y);
+    vec3 nk = vec3(e, 1.0 - abs(e.x) - abs(e.y));
+    if (nk.z < 0.0) nk.xy = (1.0 - abs(nk.yx)) * sgb_oct_sign(nk.xy);
+    vec3 to_x = x - pk, off = pk - xk;
+    float facing = dot(nk, to_x), tolerance = params.depth_tolerance * d + 1e-4;
+    // |pk - xk| <= tolerance, and nk.to_x > 1e-3 |nk| |to_x|, without square roots.
+    if (tq > 0.0 && dot(off, off) <= tolerance * tolerance && facing > 0.0 &&
+        facing * facing > 1e-6 * dot(nk, nk) * dot(to_x, to_x)) {
       found = true;
       radiance = vec3(unpackHalf2x16(lk.z), unpackHalf2x16(lk.w).x);
       // A glossy hit's specular light depends on the direction: re-evaluated from the stored SG
@@ -300,10 +336,16 @@ uvec4 lookup_texel(GatherSample s) {
 }
 
 void main() {
-  pixel = ivec2(gl_GlobalInvocationID.xy);
+  pixel = ivec2((gl_WorkGroupID.xy + uvec2(params.tile_x, params.tile_y)) * gl_WorkGroupSize.xy + gl_LocalInvocationID.xy);
   if (pixel.x >= int(params.width) || pixel.y >= int(params.height)) return;
   // Deferred, indirect-resolve writes direct + indirect; here only the screen's part.
   vec4 direct = kDeferred ? vec4(0.0) : imageLoad(direct_total, pixel);
+  if (kBackground) {  // a tile no triangle projects to: what the background gets below
+    if (kDeferred) imageStore(out_mask, pixel, uvec4(0u));
+    if (kStoreIndirect) imageStore(out_indirect, pixel, vec4(0.0));
+    if (!kDeferred) imageStore(out_combined, pixel, direct);
+    return;
+  }
   vec4 ng_tri = imageLoad(g_geometric, pixel);
   vec4 bary = imageLoad(g_bary, pixel);
   // Nothing to gather on the background (a: 0), nor where the pixel sees a triangle's back
@@ -359,22 +401,26 @@ void main() {
   cam_right = params.camera.right.xyz;
   cam_up = params.camera.up.xyz;
   cam_fwd = params.camera.forward.xyz;
-  right2 = dot(cam_right, cam_right);
-  up2 = dot(cam_up, cam_up);
+  inv_size = 1.0 / vec2(params.width, params.height);
+  inv_right2 = 1.0 / dot(cam_right, cam_right);
+  inv_up2 = 1.0 / dot(cam_up, cam_up);
   pixel_id = uint(pixel.y) * params.width + uint(pixel.x);
   uint ph = pcg_hash(pixel_id ^ pcg_hash(params.seed));
   shift = vec2(unit_float(ph), unit_float(pcg_hash(ph)));
   vec3 sum = vec3(0.0);
   uint lost = 0u, fell_back = 0u, queued = 0u;
   inv_samples = 1.0 / float(params.samples);
-  // Software-pipelined: sample k's lookup texel is read before sample k + 1 is prepared, so the
-  // read's cache miss overlaps that work instead of stalling the sample that needs it.
+  // Software-pipelined: sample k's lookup texel is read, then sample k + 1's row, and only then is
+  // sample k finished and sample k + 1's distance reconstructed, so that both reads' cache misses
+  // overlap work instead of stalling the instruction that needs them.
   uint samples = gather ? params.samples : 0u;
-  GatherSample cur = prepare_sample(0u);
+  GatherSample cur = prepare_direction(0u);
+  prepare_hit(cur);
   for (uint k = 0u; k + 1u < samples; ++k) {
     uvec4 lk = lookup_texel(cur);
-    GatherSample next = prepare_sample(k + 1u);
+    GatherSample next = prepare_direction(k + 1u);
     finish_sample(k, cur, lk, sum, lost, fell_back, queued);
+    prepare_hit(next);
     cur = next;
   }
   if (samples > 0u) finish_sample(samples - 1u, cur, lookup_texel(cur), sum, lost, fell_back, queued);

@@ -52,6 +52,9 @@ target_link_libraries(bvh_test PRIVATE sgb_engine)
 sgb_add_test(distance_rows_test unit unit/distance_rows_test.cpp)
 target_link_libraries(distance_rows_test PRIVATE sgb_engine)
 
+sgb_add_test(indirect_tiles_test unit unit/indirect_tiles_test.cpp)
+target_link_libraries(indirect_tiles_test PRIVATE sgb_engine)
+
 sgb_add_test(gpu_runtime_test gpu gpu/runtime_test.cpp)
 target_link_libraries(gpu_runtime_test PRIVATE sgb_engine)
 

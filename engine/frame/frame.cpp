@@ -46,6 +46,29 @@ std::vector<uint32_t> pack_halves(std::span<const float> values) {
   return packed;
 }
 
+// The boxes of the BVH's nodes `depth` levels below the root (and of the leaves above that):
+// together they hold every triangle, in at most 2^depth boxes.
+std::vector<std::pair<glm::vec3, glm::vec3>> top_boxes(const Bvh& bvh, uint32_t depth) {
+  std::vector<std::pair<glm::vec3, glm::vec3>> boxes;
+  std::vector<std::pair<uint32_t, uint32_t>> todo{{0u, 1u}};  // node, its depth
+  while (!todo.empty()) {
+    const auto [node, level] = todo.back();
+    todo.pop_back();
+    for (const gpu::BvhChild& child : {bvh.nodes[node].left, bvh.nodes[node].right}) {
+      if (child.ref == SGB_BVH_INVALID) continue;
+      const uint32_t count = child.ref >> SGB_BVH_COUNT_SHIFT;
+      if (count == 0 && level < depth) {
+        todo.emplace_back(child.ref & SGB_BVH_INDEX_MASK, level + 1);
+        continue;
+      }
+      glm::vec3 lo, hi;
+      bvh_child_bounds(bvh.header, child, lo, hi);
+      boxes.emplace_back(lo, hi);
+    }
+  }
+  return boxes;
+}
+
 // A PCA basis (terms x texels, row-major, as the bake stores it) transposed so that a texel's
 // values are contiguous: the access pattern of the shaders that reconstruct one texel at a time.
 std::vector<float> texel_major(std::span<const float> eigenvectors, uint32_t terms, size_t texels) {
@@ -236,6 +259,7 @@ void FrameRenderer::set_distance_maps(uint32_t resolution, uint32_t terms, float
 
 void FrameRenderer::set_scene(const Scene& scene, const BvhBuildOptions& bvh_options) {
   scene_.reset();
+  geometry_boxes_.clear();
   vis_mean_.reset();
   vis_basis_.reset();
   vis_coefficients_.reset();
@@ -245,6 +269,7 @@ void FrameRenderer::set_scene(const Scene& scene, const BvhBuildOptions& bvh_opt
   if (scene.triangles.empty()) return;
   const Bvh bvh = build_bvh(scene.positions, scene.triangles, bvh_options);
   bvh_stats_ = bvh.stats;
+  geometry_boxes_ = top_boxes(bvh, 6);
   log_info(fmt::format("BVH of {}: {} triangles, {} nodes, {} leaves, depth {}, SAH cost {:.2f}, built in {:.1f} ms",
                        scene.source, scene.triangles.size(), bvh.stats.node_count, bvh.stats.leaf_count, bvh.stats.max_depth,
                        bvh.stats.sah_cost, bvh.stats.build_ms));
@@ -376,6 +401,7 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
       ip.uniform = s.uniform_hemisphere;
       ip.deferred_fallback = s.deferred_fallback;
       ip.write_indirect = s.shading == Shading::Indirect || s.read_indirect_aovs;
+      ip.geometry_boxes = geometry_boxes_;
       ip.env_rotation_deg = s.env_rotation_deg;
       ip.lobe_count = lobe_count_;
       ip.env_intensity = s.env_intensity;

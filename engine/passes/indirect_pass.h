@@ -5,6 +5,11 @@
 // sampling, the fast or the exact variant, screen-space lookups and the object-space fallback. The
 // variant is a specialization of the pipeline.
 #include <cstdint>
+#include <span>
+#include <utility>
+#include <vector>
+
+#include <glm/glm.hpp>
 
 #include "graph/render_graph.h"
 #include "passes/scene_buffers.h"
@@ -60,6 +65,11 @@ struct IndirectParams {
   // The indirect image is read (mode indirect, its AOVs). False, and not deferred: the gather
   // stores only the combined image, and IndirectOutputs::indirect stays invalid.
   bool write_indirect = true;
+  // World-space boxes that hold every triangle (FrameRenderer: the BVH's top nodes). The gather
+  // runs only on the screen tiles their projection may cover; the others get the background's
+  // outputs from a variant that reads nothing else (41% of the paper scene's tiles at 512x512 see
+  // only the sky). Empty: every tile is gathered.
+  std::vector<std::pair<glm::vec3, glm::vec3>> geometry_boxes;
   float env_intensity = 1.0f;
   float env_rotation_deg = 0.0f;
   uint32_t lobe_count = 0;
@@ -69,6 +79,12 @@ struct IndirectOutputs {
   graph::ImageHandle indirect;  // rgb indirect radiance, a: share of samples whose screen lookup failed
   graph::ImageHandle combined;  // direct + indirect
 };
+
+// The tiles (SGB_INDIRECT_GROUP_X x _Y pixels) that the projections of `boxes` may cover, as a
+// rectangle [x0, x1) x [y0, y1) in tiles (x1 == x0 when none): conservative, with one tile of
+// margin; every tile when a box reaches the camera's plane or behind it.
+glm::uvec4 geometry_tile_rect(const Camera& camera, uint32_t width, uint32_t height,
+                              std::span<const std::pair<glm::vec3, glm::vec3>> boxes);
 
 // Throws sgb::InputError for N_D above kMaxDistanceTerms or no samples.
 IndirectOutputs add_indirect_gather_pass(graph::Graph& graph, const IndirectInputs& in, const IndirectParams& params);

@@ -67,6 +67,9 @@
 #define SGB_INDIRECT_FLAG_UNIFORM 32u     // uniform instead of cosine-weighted hemisphere sampling (the paper's choice)
 #define SGB_INDIRECT_FLAG_DEFERRED 64u    // with FALLBACK: the samples the screen lacks are queued for the
                                           // indirect-fallback pass instead of traced in place (below)
+#define SGB_INDIRECT_FLAG_BACKGROUND 256u     // the tiles outside the geometry's screen rectangle
+                                              // (IndirectParams::geometry_tiles): only what a pixel
+                                              // without geometry gets (combined = direct, indirect 0)
 #define SGB_INDIRECT_FLAG_COMBINED_ONLY 128u  // not deferred: only the combined image is stored (nothing reads the
                                               // indirect one; each image store costs ~4 ms at 512x512 on lavapipe)
 
@@ -122,8 +125,8 @@ struct IndirectParams {
   float rotation_sin;
   float env_intensity;     // scales the vertex irradiance (the fallback's) and the re-evaluated specular light
   uint lobe_count;         // K (glossy variant)
-  uint pad0;
-  uint pad1;
+  uint tile_x;             // this dispatch's first tile (SGB_INDIRECT_GROUP_X x _Y pixels): work group
+  uint tile_y;             //   (i, j) covers tile (tile_x + i, tile_y + j)
   uint pad2;
 };
 SGB_GPU_END

@@ -1,0 +1,72 @@
+// The gather's geometry tile rectangle (passes/indirect_pass.h, geometry_tile_rect): every point
+// of a box lands in a tile inside it, and the degenerate cases.
+#include <gtest/gtest.h>
+
+#include <random>
+#include <vector>
+
+#include "passes/indirect_pass.h"
+#include "shared/indirect.h"
+
+namespace sgb {
+namespace {
+
+using Box = std::pair<glm::vec3, glm::vec3>;
+using passes::geometry_tile_rect;
+
+// The tile pixel (x, y) is in, for the direction from the eye, or false when it is off screen.
+bool tile_of(const Camera& camera, uint32_t width, uint32_t height, glm::vec3 p, glm::uvec2& tile) {
+  const gpu::CameraRays rays = camera_ray_basis(camera, width, height);
+  const glm::vec3 dir = p - glm::vec3(rays.eye);
+  const float z = glm::dot(dir, glm::vec3(rays.forward));
+  if (z <= 0.0f) return false;
+  const glm::vec3 right(rays.right), up(rays.up);
+  const glm::vec2 ndc(glm::dot(dir, right) / (z * glm::dot(right, right)), -glm::dot(dir, up) / (z * glm::dot(up, up)));
+  const glm::vec2 px = glm::floor((ndc * 0.5f + 0.5f) * glm::vec2(width, height));
+  if (px.x < 0 || px.y < 0 || px.x >= float(width) || px.y >= float(height)) return false;
+  tile = glm::uvec2(px) / glm::uvec2(SGB_INDIRECT_GROUP_X, SGB_INDIRECT_GROUP_Y);
+  return true;
+}
+
+TEST(IndirectTiles, EveryPointOfTheBoxesLandsInsideTheRectangle) {
+  const Camera camera;  // looks at (0, 0.3, 0) from (1.6, 1.1, 2.2)
+  const uint32_t width = 203, height = 117;  // not multiples of the tile size
+  const std::vector<Box> boxes{{{-0.2f, 0.0f, -0.3f}, {0.1f, 0.5f, 0.0f}}, {{0.3f, 0.1f, 0.2f}, {0.35f, 0.2f, 0.3f}}};
+  const glm::uvec4 rect = geometry_tile_rect(camera, width, height, boxes);
+  ASSERT_LT(rect.x, rect.z);
+  ASSERT_LT(rect.y, rect.w);
+  // The boxes are small on screen: the rectangle leaves tiles out (else the check says nothing).
+  const uint32_t tiles_x = (width + 7) / 8, tiles_y = (height + 7) / 8;
+  EXPECT_LT((rect.z - rect.x) * (rect.w - rect.y), tiles_x * tiles_y / 2);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  int seen = 0;
+  for (const Box& b : boxes)
+    for (int i = 0; i < 2000; ++i) {
+      const glm::vec3 p = b.first + glm::vec3(u(rng), u(rng), u(rng)) * (b.second - b.first);
+      glm::uvec2 tile;
+      if (!tile_of(camera, width, height, p, tile)) continue;
+      ++seen;
+      EXPECT_TRUE(tile.x >= rect.x && tile.x < rect.z && tile.y >= rect.y && tile.y < rect.w)
+          << "point (" << p.x << ", " << p.y << ", " << p.z << ") in tile " << tile.x << ", " << tile.y;
+    }
+  EXPECT_GT(seen, 3000);
+}
+
+TEST(IndirectTiles, ABoxReachingBehindTheCameraCoversEveryTile) {
+  const Camera camera;
+  const std::vector<Box> boxes{{{-5.0f, -1.0f, -5.0f}, {5.0f, 0.0f, 5.0f}}};  // a floor under the camera
+  EXPECT_EQ(geometry_tile_rect(camera, 64, 48, boxes), glm::uvec4(0, 0, 8, 6));
+}
+
+TEST(IndirectTiles, NoBoxesMeansEveryTileAndABoxOffScreenNone) {
+  const Camera camera;
+  EXPECT_EQ(geometry_tile_rect(camera, 64, 48, {}), glm::uvec4(0, 0, 8, 6));
+  // Far to the camera's left (its right is roughly (0.8, 0, -0.6)): projects left of the screen.
+  const std::vector<Box> left{{{-20.0f, 0.0f, 10.0f}, {-19.0f, 1.0f, 11.0f}}};
+  const glm::uvec4 r = geometry_tile_rect(camera, 64, 48, left);
+  EXPECT_TRUE(r.z <= r.x || r.w <= r.y) << r.x << " " << r.y << " " << r.z << " " << r.w;
+}
+
+}  // namespace
+}  // namespace sgb
