@@ -33,6 +33,7 @@ const bool kTraced = (kFlags & SGB_SG_DIRECT_FLAG_TRACED) != 0u;
 const bool kLookup = (kFlags & SGB_SG_DIRECT_FLAG_LOOKUP) != 0u;
 // Without it the three layer images are 1x1 stand-ins: no one reads them (each store costs ~4 ms at 512x512).
 const bool kLayers = (kFlags & SGB_SG_DIRECT_FLAG_LAYERS) != 0u;
+const bool kBackground = (kFlags & SGB_SG_DIRECT_FLAG_BACKGROUND) != 0u;
 
 layout(binding = SGB_SG_DIRECT_BINDING_VERTICES) uniform samplerBuffer vertex_texels;
 layout(binding = SGB_SG_DIRECT_BINDING_TRIANGLES) uniform usamplerBuffer triangle_texels;
@@ -117,11 +118,12 @@ void add_lobe(uint k, vec2 vis, const uint kind) {
 }
 
 void main() {
-  ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
+  ivec2 pixel = ivec2((gl_WorkGroupID.xy + uvec2(params.tile_x, params.tile_y)) * gl_WorkGroupSize.xy + gl_LocalInvocationID.xy);
   if (pixel.x >= int(params.width) || pixel.y >= int(params.height)) return;
-  vec4 ng_tri = imageLoad(g_geometric, pixel);
+  vec4 ng_tri = kBackground ? vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID)) : imageLoad(g_geometric, pixel);
   uint tri = floatBitsToUint(ng_tri.w);
-  if (tri == SGB_BVH_INVALID) {
+  // (The background variant runs on tiles no triangle projects to: only this block is compiled.)
+  if (kBackground || tri == SGB_BVH_INVALID) {
     if (kLayers) {
       imageStore(out_diffuse, pixel, vec4(0.0));
       imageStore(out_spec_lobe, pixel, vec4(0.0));

@@ -371,6 +371,7 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
     dp.cosine = s.cosine;
     dp.specular = specular;
     dp.lookup = indirect;  // the gather reads sg-direct's packed lookup image
+    dp.geometry_boxes = geometry_boxes_;
     // The layer images: for the AOVs, and for the glossy gather's re-evaluation (spec lobe, colour).
     dp.layers = s.read_direct_aovs || (indirect && any_glossy_);
     dp.shadows = shadows;

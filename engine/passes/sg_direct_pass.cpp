@@ -5,6 +5,8 @@
 #include "core/error.h"
 #include "graph/graph_executor.h"
 #include "passes/env_background_pass.h"
+#include "passes/indirect_pass.h"
+#include "shared/indirect.h"
 #include "shared/sg_direct.h"
 
 namespace sgb::passes {
@@ -81,6 +83,10 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
   const vk::Specialization spec{uint32_t(p.cosine) | (shadows ? SGB_SG_DIRECT_FLAG_SHADOWS : 0u) |
                                 (p.specular ? SGB_SG_DIRECT_FLAG_SPECULAR : 0u) | (traced ? SGB_SG_DIRECT_FLAG_TRACED : 0u) |
                                 (p.lookup ? SGB_SG_DIRECT_FLAG_LOOKUP : 0u) | (p.layers ? SGB_SG_DIRECT_FLAG_LAYERS : 0u)};
+  const vk::Specialization background_spec{spec[0] | SGB_SG_DIRECT_FLAG_BACKGROUND};
+  static_assert(SGB_SG_DIRECT_GROUP_X == SGB_INDIRECT_GROUP_X && SGB_SG_DIRECT_GROUP_Y == SGB_INDIRECT_GROUP_Y,
+                "sg-direct's tiles are the gather's (geometry_tile_rect)");
+  const glm::uvec4 rect = geometry_tile_rect(p.camera, p.width, p.height, p.geometry_boxes);
 
   // sun-shadow: the traced lobes' shadow rays into a bit mask. Without traced lobes (--sun-shadows
   // baked, or no lobe as sharp as a sun) the pass is left out and sg-direct, compiled without the
@@ -158,8 +164,8 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
           {SGB_SG_DIRECT_BINDING_LOOKUP, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_SG_DIRECT_BINDING_COSINE_LUT, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
       };
-      vk::ComputePipeline& pipeline = ctx.pipeline("sg_direct", bindings, sizeof(gpu::SgDirectParams), spec);
-      ctx.bind(pipeline, vk::DescriptorWriter()
+      const auto descriptors = [&] {
+        return vk::DescriptorWriter()
                              .uniform_texel_buffer(SGB_SG_DIRECT_BINDING_VERTICES, scene.vertex_texels)
                              .uniform_texel_buffer(SGB_SG_DIRECT_BINDING_TRIANGLES, scene.triangle_texels)
                              .uniform_texel_buffer(SGB_SG_DIRECT_BINDING_MATERIALS, scene.material_texels)
@@ -176,10 +182,32 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
                              .storage_image(SGB_SG_DIRECT_BINDING_TOTAL, ctx.view(o.total))
                              .storage_image(SGB_SG_DIRECT_BINDING_SUN_MASK, ctx.view(mask))
                              .storage_image(SGB_SG_DIRECT_BINDING_LOOKUP, ctx.view(lookup))
-                             .uniform_texel_buffer(SGB_SG_DIRECT_BINDING_COSINE_LUT, lut));
-      ctx.push_constants(pipeline, push);
-      ctx.dispatch((push.width + SGB_SG_DIRECT_GROUP_X - 1) / SGB_SG_DIRECT_GROUP_X,
-                   (push.height + SGB_SG_DIRECT_GROUP_Y - 1) / SGB_SG_DIRECT_GROUP_Y);
+                             .uniform_texel_buffer(SGB_SG_DIRECT_BINDING_COSINE_LUT, lut);
+      };
+      // The shading on the geometry's tile rectangle, the background variant on the bands around
+      // it: each pixel is written by one dispatch.
+      const auto run = [&](vk::ComputePipeline& pipeline, uint32_t x0, uint32_t y0, uint32_t x1, uint32_t y1) {
+        if (x1 <= x0 || y1 <= y0) return;
+        gpu::SgDirectParams pc = push;
+        pc.tile_x = x0;
+        pc.tile_y = y0;
+        ctx.bind(pipeline, descriptors());
+        ctx.push_constants(pipeline, pc);
+        ctx.dispatch(x1 - x0, y1 - y0);
+      };
+      const uint32_t tiles_x = (push.width + SGB_SG_DIRECT_GROUP_X - 1) / SGB_SG_DIRECT_GROUP_X,
+                     tiles_y = (push.height + SGB_SG_DIRECT_GROUP_Y - 1) / SGB_SG_DIRECT_GROUP_Y;
+      run(ctx.pipeline("sg_direct", bindings, sizeof(gpu::SgDirectParams), spec), rect.x, rect.y, rect.z, rect.w);
+      if (rect.x == 0 && rect.y == 0 && rect.z == tiles_x && rect.w == tiles_y) return;
+      vk::ComputePipeline& background = ctx.pipeline("sg_direct", bindings, sizeof(gpu::SgDirectParams), background_spec);
+      if (rect.z <= rect.x || rect.w <= rect.y) {
+        run(background, 0, 0, tiles_x, tiles_y);
+        return;
+      }
+      run(background, 0, 0, tiles_x, rect.y);            // above
+      run(background, 0, rect.w, tiles_x, tiles_y);      // below
+      run(background, 0, rect.y, rect.x, rect.w);        // left
+      run(background, rect.z, rect.y, tiles_x, rect.w);  // right
     };
   });
   return out;

@@ -7,6 +7,10 @@
 //     into storage images: diffuse direct radiance, the specular NDF lobe, the specular colour,
 //     and the total direct radiance (the background where nothing was hit).
 #include <cstdint>
+#include <utility>
+#include <vector>
+
+#include <glm/glm.hpp>
 
 #include "graph/render_graph.h"
 #include "passes/scene_buffers.h"
@@ -77,6 +81,9 @@ struct SgDirectParams {
   uint32_t sharp_end = 0;
   bool lookup = false;  // also write the indirect gather's lookup image (SgDirectOutputs::lookup)
   bool layers = true;   // write diffuse, spec_lobe and spec_color (AOVs, the glossy gather); false: 1x1 stand-ins
+  // World-space boxes that hold every triangle (as IndirectParams::geometry_boxes): the shading
+  // runs on the tiles their projection may cover, the background variant on the others.
+  std::vector<std::pair<glm::vec3, glm::vec3>> geometry_boxes;
 };
 
 struct SgDirectOutputs {

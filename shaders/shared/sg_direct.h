@@ -33,7 +33,8 @@
 #define SGB_SG_DIRECT_FLAG_SPECULAR 8u   // evaluate the GGX lobe (culled when no material is glossy)
 #define SGB_SG_DIRECT_FLAG_TRACED 16u    // lobes are traced: read the sun-shadow pass's mask (else no such pass runs)
 #define SGB_SG_DIRECT_FLAG_LOOKUP 32u    // write the indirect gather's lookup image (else a 1x1 stand-in is bound)
-#define SGB_SG_DIRECT_FLAG_LAYERS 64u    // write the diffuse, spec-lobe and spec-colour images (AOVs, glossy gather)
+#define SGB_SG_DIRECT_FLAG_LAYERS 64u
+#define SGB_SG_DIRECT_FLAG_BACKGROUND 128u  // tiles outside the geometry's screen rectangle: the background's outputs only    // write the diffuse, spec-lobe and spec-colour images (AOVs, glossy gather)
 
 // frame.h kGlossyRoughness: below it (or with any metallic) a material's specular lobe is an SG.
 #define SGB_GLOSSY_ROUGHNESS 0.6f
@@ -137,8 +138,8 @@ struct SgDirectParams {
   uint width;
   uint height;
   uint lobe_count;
-  uint pad0;                // (the variant, cosine mode | SHADOWS | SPECULAR, is sg-direct's specialization constant 0)
-  uint pad1;
+  uint tile_x;              // this dispatch's first tile (SGB_SG_DIRECT_GROUP_X x _Y pixels): work group (i, j)
+  uint tile_y;              //   covers tile (tile_x + i, tile_y + j). (The variant is specialization constant 0.)
   uint traced_count;        // the lobes are ordered by sharpness, sharpest first: [0, traced_count) are traced (at most 32)
   uint sharp_end;           // [traced_count, sharp_end): sharpness >= SGB_BROAD_LOBE_SHARPNESS; the rest are broad
   uint pad2;
