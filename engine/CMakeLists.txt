@@ -38,6 +38,7 @@ add_library(sgb_engine STATIC
   passes/gbuffer_pass.cpp
   passes/sg_direct_pass.cpp
   passes/indirect_pass.cpp
+  passes/screen_tiles.cpp
   scene/manifest.cpp
   scene/camera.cpp
   scene/camera_animation.cpp

@@ -3,54 +3,18 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <cmath>
-#include <limits>
 #include <vector>
 
 #include "core/error.h"
 #include "graph/graph_executor.h"
 #include "passes/env_background_pass.h"
+#include "passes/screen_tiles.h"
 #include "shared/indirect.h"
 #include "shared/sg_direct.h"
 
 namespace sgb::passes {
 
 using namespace graph;
-
-glm::uvec4 geometry_tile_rect(const Camera& camera, uint32_t width, uint32_t height,
-                              std::span<const std::pair<glm::vec3, glm::vec3>> boxes) {
-  const uint32_t tiles_x = (width + SGB_INDIRECT_GROUP_X - 1) / SGB_INDIRECT_GROUP_X,
-                 tiles_y = (height + SGB_INDIRECT_GROUP_Y - 1) / SGB_INDIRECT_GROUP_Y;
-  const glm::uvec4 all(0, 0, tiles_x, tiles_y);
-  const gpu::CameraRays rays = camera_ray_basis(camera, width, height);
-  const glm::vec3 eye(rays.eye), right(rays.right), up(rays.up), fwd(rays.forward);
-  const float right2 = glm::dot(right, right), up2 = glm::dot(up, up);
-  // The screen position as indirect_gather.comp projects x_k (in pixels, before the floor).
-  glm::vec2 lo(std::numeric_limits<float>::max()), hi(std::numeric_limits<float>::lowest());
-  for (const auto& [bmin, bmax] : boxes)
-    for (int c = 0; c < 8; ++c) {
-      const glm::vec3 corner((c & 1) ? bmax.x : bmin.x, (c & 2) ? bmax.y : bmin.y, (c & 4) ? bmax.z : bmin.z);
-      const glm::vec3 dir = corner - eye;
-      const float z = glm::dot(dir, fwd);
-      // A corner at or behind the camera's plane: the box's projection is unbounded.
-      if (!(z > 1e-6f * glm::length(dir))) return all;
-      const glm::vec2 ndc(glm::dot(dir, right) / (z * right2), -glm::dot(dir, up) / (z * up2));
-      const glm::vec2 px = (ndc * 0.5f + 0.5f) * glm::vec2(width, height);
-      lo = glm::min(lo, px);
-      hi = glm::max(hi, px);
-    }
-  if (boxes.empty() || !(lo.x <= hi.x && lo.y <= hi.y)) return boxes.empty() ? all : glm::uvec4(0);
-  // Tiles, one of margin on every side (the projection of a box holds its triangles' projections;
-  // the margin covers the rounding of the shader's camera rays).
-  const auto tile = [](float v, uint32_t size, uint32_t count, int margin) {
-    const float t = std::floor(v / float(size)) + float(margin);
-    return uint32_t(std::clamp(t, 0.0f, float(count)));
-  };
-  const uint32_t x0 = tile(lo.x, SGB_INDIRECT_GROUP_X, tiles_x, -1), y0 = tile(lo.y, SGB_INDIRECT_GROUP_Y, tiles_y, -1);
-  const uint32_t x1 = tile(hi.x, SGB_INDIRECT_GROUP_X, tiles_x, 2), y1 = tile(hi.y, SGB_INDIRECT_GROUP_Y, tiles_y, 2);
-  if (x1 <= x0 || y1 <= y0) return glm::uvec4(0);
-  return glm::uvec4(x0, y0, x1, y1);
-}
 
 IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, const IndirectParams& p) {
   if (in.maps.terms == 0 || in.maps.terms > kMaxDistanceTerms)
@@ -80,7 +44,9 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
                          (!deferred && !p.write_indirect ? SGB_INDIRECT_FLAG_COMBINED_ONLY : 0u);
   const vk::Specialization spec{(in.maps.terms + 7) / 8, flags};
   const vk::Specialization background_spec{(in.maps.terms + 7) / 8, flags | SGB_INDIRECT_FLAG_BACKGROUND};
-  const glm::uvec4 rect = geometry_tile_rect(p.camera, p.width, p.height, p.geometry_boxes);
+  static_assert(SGB_INDIRECT_GROUP_X == kScreenTile && SGB_INDIRECT_GROUP_Y == kScreenTile);
+  const std::vector<TileDispatch> dispatches =
+      screen_tile_dispatches(geometry_tile_rect(p.camera, p.width, p.height, p.geometry_boxes), p.width, p.height);
   push.env_intensity = p.env_intensity;
   const gpu::EnvironmentLookup rotation = environment_lookup(1, 1, p.env_rotation_deg, p.env_intensity);
   push.rotation_cos = rotation.rotation_cos;
@@ -178,30 +144,10 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
                              .storage_image(SGB_INDIRECT_BINDING_SPEC_LOBE, ctx.view(spec_lobe))
                              .storage_image(SGB_INDIRECT_BINDING_SPEC_COLOR, ctx.view(spec_color));
       };
-      // The gather on the geometry's tile rectangle; the background variant on the bands around
-      // it (each pixel is written by exactly one dispatch).
-      const auto run = [&](vk::ComputePipeline& pipeline, uint32_t x0, uint32_t y0, uint32_t x1, uint32_t y1) {
-        if (x1 <= x0 || y1 <= y0) return;
-        gpu::IndirectParams pc = push;
-        pc.tile_x = x0;
-        pc.tile_y = y0;
-        ctx.bind(pipeline, descriptors());
-        ctx.push_constants(pipeline, pc);
-        ctx.dispatch(x1 - x0, y1 - y0);
-      };
-      const uint32_t tiles_x = (push.width + SGB_INDIRECT_GROUP_X - 1) / SGB_INDIRECT_GROUP_X,
-                     tiles_y = (push.height + SGB_INDIRECT_GROUP_Y - 1) / SGB_INDIRECT_GROUP_Y;
-      run(ctx.pipeline("indirect_gather", bindings, sizeof(gpu::IndirectParams), spec), rect.x, rect.y, rect.z, rect.w);
-      if (rect.x == 0 && rect.y == 0 && rect.z == tiles_x && rect.w == tiles_y) return;
-      vk::ComputePipeline& background = ctx.pipeline("indirect_gather", bindings, sizeof(gpu::IndirectParams), background_spec);
-      if (rect.z <= rect.x || rect.w <= rect.y) {
-        run(background, 0, 0, tiles_x, tiles_y);
-        return;
-      }
-      run(background, 0, 0, tiles_x, rect.y);             // above
-      run(background, 0, rect.w, tiles_x, tiles_y);       // below
-      run(background, 0, rect.y, rect.x, rect.w);         // left
-      run(background, rect.z, rect.y, tiles_x, rect.w);   // right
+      // The gather on the geometry's tiles, the background variant on the others.
+      dispatch_screen_tiles(ctx, dispatches, push, descriptors, [&](bool background) -> vk::ComputePipeline& {
+        return ctx.pipeline("indirect_gather", bindings, sizeof(gpu::IndirectParams), background ? background_spec : spec);
+      });
     };
   });
   if (!deferred) return out;

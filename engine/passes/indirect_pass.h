@@ -80,12 +80,6 @@ struct IndirectOutputs {
   graph::ImageHandle combined;  // direct + indirect
 };
 
-// The tiles (SGB_INDIRECT_GROUP_X x _Y pixels) that the projections of `boxes` may cover, as a
-// rectangle [x0, x1) x [y0, y1) in tiles (x1 == x0 when none): conservative, with one tile of
-// margin; every tile when a box reaches the camera's plane or behind it.
-glm::uvec4 geometry_tile_rect(const Camera& camera, uint32_t width, uint32_t height,
-                              std::span<const std::pair<glm::vec3, glm::vec3>> boxes);
-
 // Throws sgb::InputError for N_D above kMaxDistanceTerms or no samples.
 IndirectOutputs add_indirect_gather_pass(graph::Graph& graph, const IndirectInputs& in, const IndirectParams& params);
 

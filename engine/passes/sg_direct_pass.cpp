@@ -5,8 +5,7 @@
 #include "core/error.h"
 #include "graph/graph_executor.h"
 #include "passes/env_background_pass.h"
-#include "passes/indirect_pass.h"
-#include "shared/indirect.h"
+#include "passes/screen_tiles.h"
 #include "shared/sg_direct.h"
 
 namespace sgb::passes {
@@ -84,9 +83,9 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
                                 (p.specular ? SGB_SG_DIRECT_FLAG_SPECULAR : 0u) | (traced ? SGB_SG_DIRECT_FLAG_TRACED : 0u) |
                                 (p.lookup ? SGB_SG_DIRECT_FLAG_LOOKUP : 0u) | (p.layers ? SGB_SG_DIRECT_FLAG_LAYERS : 0u)};
   const vk::Specialization background_spec{spec[0] | SGB_SG_DIRECT_FLAG_BACKGROUND};
-  static_assert(SGB_SG_DIRECT_GROUP_X == SGB_INDIRECT_GROUP_X && SGB_SG_DIRECT_GROUP_Y == SGB_INDIRECT_GROUP_Y,
-                "sg-direct's tiles are the gather's (geometry_tile_rect)");
-  const glm::uvec4 rect = geometry_tile_rect(p.camera, p.width, p.height, p.geometry_boxes);
+  static_assert(SGB_SG_DIRECT_GROUP_X == kScreenTile && SGB_SG_DIRECT_GROUP_Y == kScreenTile);
+  const std::vector<TileDispatch> dispatches =
+      screen_tile_dispatches(geometry_tile_rect(p.camera, p.width, p.height, p.geometry_boxes), p.width, p.height);
 
   // sun-shadow: the traced lobes' shadow rays into a bit mask. Without traced lobes (--sun-shadows
   // baked, or no lobe as sharp as a sun) the pass is left out and sg-direct, compiled without the
@@ -184,30 +183,10 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
                              .storage_image(SGB_SG_DIRECT_BINDING_LOOKUP, ctx.view(lookup))
                              .uniform_texel_buffer(SGB_SG_DIRECT_BINDING_COSINE_LUT, lut);
       };
-      // The shading on the geometry's tile rectangle, the background variant on the bands around
-      // it: each pixel is written by one dispatch.
-      const auto run = [&](vk::ComputePipeline& pipeline, uint32_t x0, uint32_t y0, uint32_t x1, uint32_t y1) {
-        if (x1 <= x0 || y1 <= y0) return;
-        gpu::SgDirectParams pc = push;
-        pc.tile_x = x0;
-        pc.tile_y = y0;
-        ctx.bind(pipeline, descriptors());
-        ctx.push_constants(pipeline, pc);
-        ctx.dispatch(x1 - x0, y1 - y0);
-      };
-      const uint32_t tiles_x = (push.width + SGB_SG_DIRECT_GROUP_X - 1) / SGB_SG_DIRECT_GROUP_X,
-                     tiles_y = (push.height + SGB_SG_DIRECT_GROUP_Y - 1) / SGB_SG_DIRECT_GROUP_Y;
-      run(ctx.pipeline("sg_direct", bindings, sizeof(gpu::SgDirectParams), spec), rect.x, rect.y, rect.z, rect.w);
-      if (rect.x == 0 && rect.y == 0 && rect.z == tiles_x && rect.w == tiles_y) return;
-      vk::ComputePipeline& background = ctx.pipeline("sg_direct", bindings, sizeof(gpu::SgDirectParams), background_spec);
-      if (rect.z <= rect.x || rect.w <= rect.y) {
-        run(background, 0, 0, tiles_x, tiles_y);
-        return;
-      }
-      run(background, 0, 0, tiles_x, rect.y);            // above
-      run(background, 0, rect.w, tiles_x, tiles_y);      // below
-      run(background, 0, rect.y, rect.x, rect.w);        // left
-      run(background, rect.z, rect.y, tiles_x, rect.w);  // right
+      // The shading on the geometry's tiles, the background variant on the others.
+      dispatch_screen_tiles(ctx, dispatches, push, descriptors, [&](bool background) -> vk::ComputePipeline& {
+        return ctx.pipeline("sg_direct", bindings, sizeof(gpu::SgDirectParams), background ? background_spec : spec);
+      });
     };
   });
   return out;

@@ -5,14 +5,14 @@
 #include <random>
 #include <vector>
 
-#include "passes/indirect_pass.h"
-#include "shared/indirect.h"
+#include "passes/screen_tiles.h"
 
 namespace sgb {
 namespace {
 
 using Box = std::pair<glm::vec3, glm::vec3>;
 using passes::geometry_tile_rect;
+using passes::screen_tile_dispatches;
 
 // The tile pixel (x, y) is in, for the direction from the eye, or false when it is off screen.
 bool tile_of(const Camera& camera, uint32_t width, uint32_t height, glm::vec3 p, glm::uvec2& tile) {
@@ -24,7 +24,7 @@ bool tile_of(const Camera& camera, uint32_t width, uint32_t height, glm::vec3 p,
   const glm::vec2 ndc(glm::dot(dir, right) / (z * glm::dot(right, right)), -glm::dot(dir, up) / (z * glm::dot(up, up)));
   const glm::vec2 px = glm::floor((ndc * 0.5f + 0.5f) * glm::vec2(width, height));
   if (px.x < 0 || px.y < 0 || px.x >= float(width) || px.y >= float(height)) return false;
-  tile = glm::uvec2(px) / glm::uvec2(SGB_INDIRECT_GROUP_X, SGB_INDIRECT_GROUP_Y);
+  tile = glm::uvec2(px) / glm::uvec2(passes::kScreenTile, passes::kScreenTile);
   return true;
 }
 
@@ -66,6 +66,22 @@ TEST(IndirectTiles, NoBoxesMeansEveryTileAndABoxOffScreenNone) {
   const std::vector<Box> left{{{-20.0f, 0.0f, 10.0f}, {-19.0f, 1.0f, 11.0f}}};
   const glm::uvec4 r = geometry_tile_rect(camera, 64, 48, left);
   EXPECT_TRUE(r.z <= r.x || r.w <= r.y) << r.x << " " << r.y << " " << r.z << " " << r.w;
+}
+
+TEST(IndirectTiles, TheDispatchesCoverEveryTileOnce) {
+  const uint32_t width = 203, height = 117, tiles_x = 26, tiles_y = 15;
+  for (const glm::uvec4 rect : {glm::uvec4(3, 2, 20, 9), glm::uvec4(0, 0, 26, 15), glm::uvec4(0, 4, 26, 15),
+                                glm::uvec4(5, 5, 5, 9), glm::uvec4(25, 14, 26, 15)}) {
+    std::vector<int> count(tiles_x * tiles_y, 0);
+    for (const passes::TileDispatch& d : screen_tile_dispatches(rect, width, height))
+      for (uint32_t y = d.tiles.y; y < d.tiles.w; ++y)
+        for (uint32_t x = d.tiles.x; x < d.tiles.z; ++x) {
+          ++count[y * tiles_x + x];
+          const bool inside = x >= rect.x && x < rect.z && y >= rect.y && y < rect.w;
+          EXPECT_EQ(d.background, !inside) << x << ", " << y;
+        }
+    for (int c : count) EXPECT_EQ(c, 1) << rect.x << " " << rect.y << " " << rect.z << " " << rect.w;
+  }
 }
 
 }  // namespace
