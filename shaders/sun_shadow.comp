@@ -12,6 +12,8 @@
 #include "lib/environment.glsl"
 
 layout(local_size_x = SGB_SG_DIRECT_GROUP_X, local_size_y = SGB_SG_DIRECT_GROUP_Y) in;
+// 1: the tiles outside the geometry's screen rectangle (passes/screen_tiles.h): an empty mask only.
+layout(constant_id = 0) const uint kBackground = 0u;
 
 layout(std140, binding = SGB_SUN_SHADOW_BINDING_LOBES) uniform Lobes { SgLightLobe lobes[SGB_MAX_LIGHT_LOBES]; };
 layout(binding = SGB_SUN_SHADOW_BINDING_POSITION, rgba32f) uniform readonly image2D g_position;
@@ -25,8 +27,12 @@ layout(push_constant, std430) uniform Params { SgDirectParams params; };
 #include "lib/bvh.glsl"
 
 void main() {
-  ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
+  ivec2 pixel = ivec2((gl_WorkGroupID.xy + uvec2(params.tile_x, params.tile_y)) * gl_WorkGroupSize.xy + gl_LocalInvocationID.xy);
   if (pixel.x >= int(params.width) || pixel.y >= int(params.height)) return;
+  if (kBackground != 0u) {
+    imageStore(out_mask, pixel, uvec4(0u));
+    return;
+  }
   vec4 ng_tri = imageLoad(g_geometric, pixel);
   uint tri = floatBitsToUint(ng_tri.w);
   uint occluded = 0u;

@@ -106,17 +106,19 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
           {SGB_SUN_SHADOW_BINDING_BVH_TRIS, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
           {SGB_SUN_SHADOW_BINDING_MASK, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
       };
-      vk::ComputePipeline& pipeline = ctx.pipeline("sun_shadow", bindings, sizeof(gpu::SgDirectParams));
-      ctx.bind(pipeline, vk::DescriptorWriter()
-                             .uniform_buffer(SGB_SUN_SHADOW_BINDING_LOBES, ctx.buffer(lobes))
-                             .storage_image(SGB_SUN_SHADOW_BINDING_POSITION, ctx.view(position))
-                             .storage_image(SGB_SUN_SHADOW_BINDING_GEOMETRIC, ctx.view(geometric))
-                             .uniform_texel_buffer(SGB_SUN_SHADOW_BINDING_NODES, nodes)
-                             .uniform_texel_buffer(SGB_SUN_SHADOW_BINDING_BVH_TRIS, tris)
-                             .storage_image(SGB_SUN_SHADOW_BINDING_MASK, ctx.view(mask)));
-      ctx.push_constants(pipeline, push);
-      ctx.dispatch((push.width + SGB_SG_DIRECT_GROUP_X - 1) / SGB_SG_DIRECT_GROUP_X,
-                   (push.height + SGB_SG_DIRECT_GROUP_Y - 1) / SGB_SG_DIRECT_GROUP_Y);
+      const auto descriptors = [&] {
+        return vk::DescriptorWriter()
+            .uniform_buffer(SGB_SUN_SHADOW_BINDING_LOBES, ctx.buffer(lobes))
+            .storage_image(SGB_SUN_SHADOW_BINDING_POSITION, ctx.view(position))
+            .storage_image(SGB_SUN_SHADOW_BINDING_GEOMETRIC, ctx.view(geometric))
+            .uniform_texel_buffer(SGB_SUN_SHADOW_BINDING_NODES, nodes)
+            .uniform_texel_buffer(SGB_SUN_SHADOW_BINDING_BVH_TRIS, tris)
+            .storage_image(SGB_SUN_SHADOW_BINDING_MASK, ctx.view(mask));
+      };
+      // The sky's tiles (as sg-direct's) get an empty mask from the background variant.
+      dispatch_screen_tiles(ctx, dispatches, push, descriptors, [&](bool background) -> vk::ComputePipeline& {
+        return ctx.pipeline("sun_shadow", bindings, sizeof(gpu::SgDirectParams), vk::Specialization{background ? 1u : 0u});
+      });
     };
   });
 
