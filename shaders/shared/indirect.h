@@ -55,7 +55,8 @@
 
 // Specialization constants (constant_id): the variant is compiled, not branched on, because
 // lavapipe runs both sides of a branch whenever its 8 lanes disagree.
-#define SGB_INDIRECT_SPEC_OCTETS 0  // uint: N_D / 8 rounded up (a texel's basis values: that many uvec4s of 8 halves)
+#define SGB_INDIRECT_SPEC_OCTETS 0  // uint: N_D / 8 rounded up (a vertex's coefficients: that many uvec4s of 8 halves;
+                                    // a texel's row: 2 words per octet, then the mean and the scale)
 #define SGB_INDIRECT_SPEC_FLAGS 1  // uint: SGB_INDIRECT_FLAG_*
 
 #define SGB_INDIRECT_FLAG_FALLBACK 1u     // samples whose screen lookup fails are traced and shaded in object space
