@@ -371,7 +371,7 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
     dp.cosine = s.cosine;
     dp.specular = specular;
     dp.lookup = indirect;  // the gather reads sg-direct's packed lookup image
-    dp.geometry_boxes = geometry_boxes_;
+    if (s.screen_tiles) dp.geometry_boxes = geometry_boxes_;
     // The layer images: for the AOVs, and for the glossy gather's re-evaluation (spec lobe, colour).
     dp.layers = s.read_direct_aovs || (indirect && any_glossy_);
     dp.shadows = shadows;
@@ -402,7 +402,7 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
       ip.uniform = s.uniform_hemisphere;
       ip.deferred_fallback = s.deferred_fallback;
       ip.write_indirect = s.shading == Shading::Indirect || s.read_indirect_aovs;
-      ip.geometry_boxes = geometry_boxes_;
+      if (s.screen_tiles) ip.geometry_boxes = geometry_boxes_;
       ip.env_rotation_deg = s.env_rotation_deg;
       ip.lobe_count = lobe_count_;
       ip.env_intensity = s.env_intensity;

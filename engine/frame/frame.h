@@ -71,6 +71,10 @@ struct FrameSettings {
   bool specular_sampling = true;     // indirect: glossy materials also sample their SG lobe (false: a check)
   bool uniform_hemisphere = false;   // indirect: uniform hemisphere sampling (the paper's) instead of cosine-weighted
   bool deferred_fallback = true;     // indirect: the fallback's rays in their own pass (N_s <= 32), else in place
+  // sun-shadow, sg-direct and indirect-gather shade only the screen tiles the scene's geometry may
+  // cover (passes/screen_tiles.h; the others get the background's outputs). false: every tile, the
+  // same image (a check).
+  bool screen_tiles = true;
 };
 
 struct FrameResult {
@@ -113,6 +117,8 @@ class FrameRenderer {
   // an empty one) frames show the environment only.
   void set_scene(const Scene& scene, const BvhBuildOptions& bvh_options = {});
   const BvhStats* bvh_stats() const { return scene_ ? &bvh_stats_ : nullptr; }
+  // The BVH's top boxes, which hold every triangle (FrameSettings::screen_tiles).
+  std::span<const std::pair<glm::vec3, glm::vec3>> geometry_boxes() const { return geometry_boxes_; }
   FrameResult render(const FrameSettings& settings);
 
   // The environment as SG lobes (axes in the map's frame; frames apply the rotation; uploaded sharpest first; the cosine

@@ -10,6 +10,7 @@
 
 #include "bake/bake_service.h"
 #include "frame/frame.h"
+#include "passes/screen_tiles.h"
 #include "gpu/gpu_test_support.h"
 
 namespace sgb {
@@ -91,6 +92,44 @@ void prepare(FrameRenderer& r, const Scene& scene, uint32_t resolution, uint32_t
   const gpu::SgLightLobe sun{glm::vec4(glm::normalize(glm::vec3(-0.64f, 0.77f, 0.0f)), 3000.0f),
                              glm::vec4(2000.0f, 2000.0f, 2000.0f, 0.0f)};
   r.set_light_lobes(std::span(&sun, 1));
+}
+
+// The screen tiles (passes/screen_tiles.h): sun-shadow, sg-direct and the gather shade only the
+// tiles the geometry may cover and give the others the background's outputs. The image and the
+// AOVs must be those of shading every tile, to the bit, in paper mode and with the fallback.
+TEST_F(IndirectTest, ScreenTilesChangeNoPixel) {
+  const Scene scene = floor_and_wall();
+  FrameRenderer r(*context);
+  prepare(r, scene, 16, 16);
+  EnvironmentMap sky;  // not black, so that the background's outputs are seen
+  sky.path = "grey";
+  sky.radiance = ImageF(8, 4, 3);
+  std::fill(sky.radiance.texels.begin(), sky.radiance.texels.end(), 0.5f);
+  r.set_environment(sky);
+
+  FrameSettings s;
+  s.width = 64;
+  s.height = 48;
+  // Level with the wall's upper part: the top third of the frame is sky.
+  s.camera = Camera{{-1.6f, 0.9f, 0.0f}, {0.3f, 0.9f, 0.0f}, {0.0f, 1.0f, 0.0f}, 50.0f};
+  s.shading = Shading::Combined;
+  s.samples = 16;
+  s.read_aovs = true;
+  s.read_indirect_aovs = true;
+  s.traced_shadow_sharpness = 1000.0f;  // the sun (3000) traced: sun-shadow runs too
+  const glm::uvec4 rect = passes::geometry_tile_rect(s.camera, s.width, s.height, r.geometry_boxes());
+  ASSERT_LT((rect.z - rect.x) * (rect.w - rect.y), 8u * 6u) << "every tile has geometry: the check would see no background tile";
+  for (const bool fallback : {false, true}) {
+    s.fallback = fallback;
+    s.screen_tiles = true;
+    const FrameResult tiled = r.render(s);
+    s.screen_tiles = false;
+    const FrameResult whole = r.render(s);
+    ASSERT_TRUE(tiled.radiance && whole.radiance && tiled.indirect_aovs && whole.indirect_aovs);
+    EXPECT_EQ(tiled.radiance->texels, whole.radiance->texels) << "fallback " << fallback;
+    EXPECT_EQ(tiled.indirect_aovs->texels, whole.indirect_aovs->texels) << "fallback " << fallback;
+    EXPECT_TRUE(ran_pass(tiled, "sun-shadow"));
+  }
 }
 
 TEST_F(IndirectTest, FloorBesideARedWallTurnsRed) {
