@@ -14,6 +14,7 @@
 #include "lib/sg_visibility.glsl"
 #include "lib/environment.glsl"
 #include "lib/camera.glsl"
+#include "lib/screen_tiles.glsl"
 
 layout(local_size_x = SGB_INDIRECT_GROUP_X, local_size_y = SGB_INDIRECT_GROUP_Y) in;
 layout(constant_id = SGB_INDIRECT_SPEC_OCTETS) const uint kOctets = 6u;
@@ -60,7 +61,6 @@ layout(push_constant, std430) uniform Params { IndirectParams params; };
 #include "lib/bvh.glsl"
 
 #include "lib/indirect_shading.glsl"
-
 
 // f cos / pdf of sample direction l: the glTF BRDF (diffuse under the dielectric layer plus the
 // exact GGX D V F) over the sampling pdf (cosine cos / pi, uniform 1 / (2 pi), or the glossy
@@ -336,7 +336,7 @@ uvec4 lookup_texel(GatherSample s) {
 }
 
 void main() {
-  pixel = ivec2((gl_WorkGroupID.xy + uvec2(params.tile_x, params.tile_y)) * gl_WorkGroupSize.xy + gl_LocalInvocationID.xy);
+  pixel = sgb_tile_pixel(uvec2(params.tile_x, params.tile_y), uvec2(SGB_INDIRECT_GROUP_X, SGB_INDIRECT_GROUP_Y));
   if (pixel.x >= int(params.width) || pixel.y >= int(params.height)) return;
   // Deferred, indirect-resolve writes direct + indirect; here only the screen's part.
   vec4 direct = kDeferred ? vec4(0.0) : imageLoad(direct_total, pixel);

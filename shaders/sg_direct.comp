@@ -22,6 +22,7 @@
 #include "lib/sg_visibility.glsl"
 #include "lib/scene_texels.glsl"
 #include "lib/octahedral.glsl"
+#include "lib/screen_tiles.glsl"
 
 layout(local_size_x = SGB_SG_DIRECT_GROUP_X, local_size_y = SGB_SG_DIRECT_GROUP_Y) in;
 // The variant is compiled in (lavapipe runs both sides of every branch its lanes disagree on).
@@ -118,7 +119,7 @@ void add_lobe(uint k, vec2 vis, const uint kind) {
 }
 
 void main() {
-  ivec2 pixel = ivec2((gl_WorkGroupID.xy + uvec2(params.tile_x, params.tile_y)) * gl_WorkGroupSize.xy + gl_LocalInvocationID.xy);
+  ivec2 pixel = sgb_tile_pixel(uvec2(params.tile_x, params.tile_y), uvec2(SGB_SG_DIRECT_GROUP_X, SGB_SG_DIRECT_GROUP_Y));
   if (pixel.x >= int(params.width) || pixel.y >= int(params.height)) return;
   vec4 ng_tri = kBackground ? vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID)) : imageLoad(g_geometric, pixel);
   uint tri = floatBitsToUint(ng_tri.w);

@@ -10,6 +10,7 @@
 #include "shared/sg.h"
 #include "shared/sg_direct.h"
 #include "lib/environment.glsl"
+#include "lib/screen_tiles.glsl"
 
 layout(local_size_x = SGB_SG_DIRECT_GROUP_X, local_size_y = SGB_SG_DIRECT_GROUP_Y) in;
 // 1: the tiles outside the geometry's screen rectangle (passes/screen_tiles.h): an empty mask only.
@@ -27,7 +28,7 @@ layout(push_constant, std430) uniform Params { SgDirectParams params; };
 #include "lib/bvh.glsl"
 
 void main() {
-  ivec2 pixel = ivec2((gl_WorkGroupID.xy + uvec2(params.tile_x, params.tile_y)) * gl_WorkGroupSize.xy + gl_LocalInvocationID.xy);
+  ivec2 pixel = sgb_tile_pixel(uvec2(params.tile_x, params.tile_y), uvec2(SGB_SG_DIRECT_GROUP_X, SGB_SG_DIRECT_GROUP_Y));
   if (pixel.x >= int(params.width) || pixel.y >= int(params.height)) return;
   if (kBackground != 0u) {
     imageStore(out_mask, pixel, uvec4(0u));

@@ -21,6 +21,7 @@
 #include "shared/sg_direct.h"
 #include "shared/sg_visibility.h"
 #include "passes/persistent_buffer.h"
+#include "passes/screen_tiles.h"
 #include "shared/gbuffer.h"
 #include "passes/tonemap_pass.h"
 
@@ -361,6 +362,9 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
       table = dummy_->import(g);
       table_texels = dummy_->texel_view();
     }
+    // The screen tiles the geometry may cover, once for the frame's three per-pixel passes.
+    std::optional<glm::uvec4> geometry_tiles;
+    if (s.screen_tiles) geometry_tiles = passes::geometry_tile_rect(s.camera, s.width, s.height, geometry_boxes_);
     passes::SgDirectParams dp;
     dp.camera = s.camera;
     dp.width = s.width;
@@ -371,7 +375,7 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
     dp.cosine = s.cosine;
     dp.specular = specular;
     dp.lookup = indirect;  // the gather reads sg-direct's packed lookup image
-    if (s.screen_tiles) dp.geometry_boxes = geometry_boxes_;
+    dp.geometry_tiles = geometry_tiles;
     // The layer images: for the AOVs, and for the glossy gather's re-evaluation (spec lobe, colour).
     dp.layers = s.read_direct_aovs || (indirect && any_glossy_);
     dp.shadows = shadows;
@@ -402,7 +406,7 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
       ip.uniform = s.uniform_hemisphere;
       ip.deferred_fallback = s.deferred_fallback;
       ip.write_indirect = s.shading == Shading::Indirect || s.read_indirect_aovs;
-      if (s.screen_tiles) ip.geometry_boxes = geometry_boxes_;
+      ip.geometry_tiles = geometry_tiles;
       ip.env_rotation_deg = s.env_rotation_deg;
       ip.lobe_count = lobe_count_;
       ip.env_intensity = s.env_intensity;

@@ -152,7 +152,7 @@ class FrameRenderer {
   std::vector<glm::vec3> base_colors_;  // per material, for the albedo AOV
   uint32_t vertex_count_ = 0;
   bool any_glossy_ = false;
-  std::vector<std::pair<glm::vec3, glm::vec3>> geometry_boxes_;  // the BVH's top boxes (IndirectParams)
+  std::vector<std::pair<glm::vec3, glm::vec3>> geometry_boxes_;  // the BVH's top boxes (FrameSettings::screen_tiles)
   std::unique_ptr<passes::PersistentBuffer> lobes_, cosine_lut_;
   std::vector<float> lobe_sharpness_;  // the uploaded lobes' (sorted, sharpest first)
   uint32_t lobe_count_ = 0;

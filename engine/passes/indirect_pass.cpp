@@ -46,7 +46,7 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
   const vk::Specialization background_spec{(in.maps.terms + 7) / 8, flags | SGB_INDIRECT_FLAG_BACKGROUND};
   static_assert(SGB_INDIRECT_GROUP_X == kScreenTile && SGB_INDIRECT_GROUP_Y == kScreenTile);
   const std::vector<TileDispatch> dispatches =
-      screen_tile_dispatches(geometry_tile_rect(p.camera, p.width, p.height, p.geometry_boxes), p.width, p.height);
+      screen_tile_dispatches(p.geometry_tiles, p.width, p.height);
   push.env_intensity = p.env_intensity;
   const gpu::EnvironmentLookup rotation = environment_lookup(1, 1, p.env_rotation_deg, p.env_intensity);
   push.rotation_cos = rotation.rotation_cos;

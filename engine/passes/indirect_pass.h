@@ -5,8 +5,7 @@
 // sampling, the fast or the exact variant, screen-space lookups and the object-space fallback. The
 // variant is a specialization of the pipeline.
 #include <cstdint>
-#include <span>
-#include <utility>
+#include <optional>
 #include <vector>
 
 #include <glm/glm.hpp>
@@ -65,11 +64,10 @@ struct IndirectParams {
   // The indirect image is read (mode indirect, its AOVs). False, and not deferred: the gather
   // stores only the combined image, and IndirectOutputs::indirect stays invalid.
   bool write_indirect = true;
-  // World-space boxes that hold every triangle (FrameRenderer: the BVH's top nodes). The gather
-  // runs only on the screen tiles their projection may cover; the others get the background's
-  // outputs from a variant that reads nothing else (41% of the paper scene's tiles at 512x512 see
-  // only the sky). Empty: every tile is gathered.
-  std::vector<std::pair<glm::vec3, glm::vec3>> geometry_boxes;
+  // The screen tiles the scene's geometry may cover (geometry_tile_rect, passes/screen_tiles.h):
+  // the pass shades those and gives the others the background's outputs from a variant that reads
+  // one image (41% of the paper scene's tiles at 512x512 see only sky). None: every tile.
+  std::optional<glm::uvec4> geometry_tiles;
   float env_intensity = 1.0f;
   float env_rotation_deg = 0.0f;
   uint32_t lobe_count = 0;

@@ -6,15 +6,18 @@
 
 namespace sgb::passes {
 
+glm::uvec4 all_screen_tiles(uint32_t width, uint32_t height) {
+  return glm::uvec4(0, 0, (width + kScreenTile - 1) / kScreenTile, (height + kScreenTile - 1) / kScreenTile);
+}
+
 glm::uvec4 geometry_tile_rect(const Camera& camera, uint32_t width, uint32_t height,
                               std::span<const std::pair<glm::vec3, glm::vec3>> boxes) {
-  const uint32_t tiles_x = (width + kScreenTile - 1) / kScreenTile,
-                 tiles_y = (height + kScreenTile - 1) / kScreenTile;
-  const glm::uvec4 all(0, 0, tiles_x, tiles_y);
+  const glm::uvec4 all = all_screen_tiles(width, height);
+  const uint32_t tiles_x = all.z, tiles_y = all.w;
   const gpu::CameraRays rays = camera_ray_basis(camera, width, height);
   const glm::vec3 eye(rays.eye), right(rays.right), up(rays.up), fwd(rays.forward);
   const float right2 = glm::dot(right, right), up2 = glm::dot(up, up);
-  // The screen position as indirect_gather.comp projects x_k (and a camera ray's pixel) (in pixels, before the floor).
+  // The screen position in pixels, before the floor, as indirect_gather.comp projects x_k.
   glm::vec2 lo(std::numeric_limits<float>::max()), hi(std::numeric_limits<float>::lowest());
   for (const auto& [bmin, bmax] : boxes)
     for (int c = 0; c < 8; ++c) {
@@ -41,8 +44,10 @@ glm::uvec4 geometry_tile_rect(const Camera& camera, uint32_t width, uint32_t hei
   return glm::uvec4(x0, y0, x1, y1);
 }
 
-std::vector<TileDispatch> screen_tile_dispatches(glm::uvec4 rect, uint32_t width, uint32_t height) {
-  const uint32_t tiles_x = (width + kScreenTile - 1) / kScreenTile, tiles_y = (height + kScreenTile - 1) / kScreenTile;
+std::vector<TileDispatch> screen_tile_dispatches(std::optional<glm::uvec4> geometry, uint32_t width, uint32_t height) {
+  const glm::uvec4 all = all_screen_tiles(width, height);
+  const uint32_t tiles_x = all.z, tiles_y = all.w;
+  glm::uvec4 rect = geometry.value_or(all);
   std::vector<TileDispatch> out;
   const auto add = [&](uint32_t x0, uint32_t y0, uint32_t x1, uint32_t y1, bool background) {
     if (x0 < x1 && y0 < y1) out.push_back({glm::uvec4(x0, y0, x1, y1), background});

@@ -4,6 +4,7 @@
 // every lane of a work group pays for the whole shader, sky or not (it runs both sides of every
 // branch): indirect-gather and sg-direct skip the sky's tiles this way.
 #include <cstdint>
+#include <optional>
 #include <span>
 #include <utility>
 #include <vector>
@@ -17,6 +18,9 @@ namespace sgb::passes {
 
 inline constexpr uint32_t kScreenTile = 8;  // pixels per side: the work group of both passes
 
+// Every tile of a width x height image: [0, tiles_x) x [0, tiles_y).
+glm::uvec4 all_screen_tiles(uint32_t width, uint32_t height);
+
 // The tiles that the projections of `boxes` may cover, as a rectangle [x0, x1) x [y0, y1) in
 // tiles (x1 <= x0 when none): conservative, with one tile of margin; every tile when a box
 // reaches the camera's plane or behind it, or when there are no boxes.
@@ -29,8 +33,9 @@ struct TileDispatch {
 };
 
 // The geometry's rectangle (unless empty), then the bands around it (above, below, left, right;
-// empty ones left out): every tile of a width x height image exactly once.
-std::vector<TileDispatch> screen_tile_dispatches(glm::uvec4 rect, uint32_t width, uint32_t height);
+// empty ones left out): every tile of a width x height image exactly once. No rectangle: every
+// tile is the geometry's.
+std::vector<TileDispatch> screen_tile_dispatches(std::optional<glm::uvec4> rect, uint32_t width, uint32_t height);
 
 // Binds each dispatch's pipeline (pipeline(background)) with descriptors(), pushes `push` with
 // tile_x / tile_y set to its first tile, and dispatches one work group per tile.

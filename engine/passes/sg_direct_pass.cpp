@@ -85,7 +85,7 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
   const vk::Specialization background_spec{spec[0] | SGB_SG_DIRECT_FLAG_BACKGROUND};
   static_assert(SGB_SG_DIRECT_GROUP_X == kScreenTile && SGB_SG_DIRECT_GROUP_Y == kScreenTile);
   const std::vector<TileDispatch> dispatches =
-      screen_tile_dispatches(geometry_tile_rect(p.camera, p.width, p.height, p.geometry_boxes), p.width, p.height);
+      screen_tile_dispatches(p.geometry_tiles, p.width, p.height);
 
   // sun-shadow: the traced lobes' shadow rays into a bit mask. Without traced lobes (--sun-shadows
   // baked, or no lobe as sharp as a sun) the pass is left out and sg-direct, compiled without the

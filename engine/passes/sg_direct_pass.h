@@ -7,7 +7,7 @@
 //     into storage images: diffuse direct radiance, the specular NDF lobe, the specular colour,
 //     and the total direct radiance (the background where nothing was hit).
 #include <cstdint>
-#include <utility>
+#include <optional>
 #include <vector>
 
 #include <glm/glm.hpp>
@@ -81,9 +81,10 @@ struct SgDirectParams {
   uint32_t sharp_end = 0;
   bool lookup = false;  // also write the indirect gather's lookup image (SgDirectOutputs::lookup)
   bool layers = true;   // write diffuse, spec_lobe and spec_color (AOVs, the glossy gather); false: 1x1 stand-ins
-  // World-space boxes that hold every triangle (as IndirectParams::geometry_boxes): the shading
-  // runs on the tiles their projection may cover, the background variant on the others.
-  std::vector<std::pair<glm::vec3, glm::vec3>> geometry_boxes;
+  // The screen tiles the scene's geometry may cover (geometry_tile_rect, passes/screen_tiles.h):
+  // the pass shades those and gives the others the background's outputs from a variant that reads
+  // one image (41% of the paper scene's tiles at 512x512 see only sky). None: every tile.
+  std::optional<glm::uvec4> geometry_tiles;
 };
 
 struct SgDirectOutputs {

@@ -1,4 +1,4 @@
-// The gather's geometry tile rectangle (passes/indirect_pass.h, geometry_tile_rect): every point
+// The geometry tile rectangle (passes/screen_tiles.h, geometry_tile_rect): every point
 // of a box lands in a tile inside it, and the degenerate cases.
 #include <gtest/gtest.h>
 
