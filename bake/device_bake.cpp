@@ -14,33 +14,57 @@ namespace sgb::bake {
 
 using namespace graph;
 
-BufferHandle add_bake_maps_pass(Graph& g, const passes::BvhBuffers& bvh, BufferHandle vertices,
-                                const gpu::BakeMapsParams& params) {
-  const uint64_t bytes = uint64_t(params.vertex_count) * params.resolution * params.resolution * sizeof(float);
-  BufferHandle out;
-  g.add_pass("bake-maps", [&](PassBuilder& b) {
-    b.read(bvh.nodes, Access::SampledRead);
-    b.read(bvh.triangles, Access::SampledRead);
-    BufferHandle in = b.read(vertices);
-    out = b.write(b.create("distance-maps", BufferDesc{bytes, false}));
-    return [=, maps = out, node_view = bvh.node_texels, triangle_view = bvh.triangle_texels](PassContext& ctx) {
-      static const vk::BindingDecl bindings[] = {
-          {SGB_BAKE_MAPS_BINDING_NODES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
-          {SGB_BAKE_MAPS_BINDING_TRIANGLES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
-          {SGB_BAKE_MAPS_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-          {SGB_BAKE_MAPS_BINDING_MAPS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-      };
-      vk::ComputePipeline& pipeline = ctx.pipeline("bake_maps", bindings, sizeof(gpu::BakeMapsParams));
-      ctx.bind(pipeline, vk::DescriptorWriter()
-                             .uniform_texel_buffer(SGB_BAKE_MAPS_BINDING_NODES, node_view)
-                             .uniform_texel_buffer(SGB_BAKE_MAPS_BINDING_TRIANGLES, triangle_view)
-                             .storage_buffer(SGB_BAKE_MAPS_BINDING_VERTICES, ctx.buffer(in))
-                             .storage_buffer(SGB_BAKE_MAPS_BINDING_MAPS, ctx.buffer(maps)));
-      ctx.push_constants(pipeline, params);
-      ctx.dispatch(params.tiles_per_side * params.tiles_per_side, params.vertex_count);
-    };
+BakeMapsOutput add_bake_maps_pass(Graph& g, const passes::SceneBuffers& scene, const OriginPathBuffer& paths,
+                                  const gpu::BakeMapsParams& params) {
+  const passes::BvhBuffers& bvh = scene.bvh;
+  const uint64_t texels = uint64_t(params.vertex_count) * params.resolution * params.resolution;
+  static const vk::BindingDecl bindings[] = {
+      {SGB_BAKE_MAPS_BINDING_NODES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+      {SGB_BAKE_MAPS_BINDING_TRIANGLES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+      {SGB_BAKE_MAPS_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+      {SGB_BAKE_MAPS_BINDING_MAPS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
+      {SGB_BAKE_MAPS_BINDING_PATHS, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+      {SGB_BAKE_MAPS_BINDING_RETRACE, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
+  };
+  // The retrace list has room for every texel, so no ray is ever left without a result.
+  BufferHandle list;
+  g.add_pass("bake-maps-retrace-reset", [&](PassBuilder& b) {
+    list = b.write(b.create("bake-retrace-list", BufferDesc{SGB_BAKE_MAPS_RETRACE_HEADER_BYTES + texels * 4, false}),
+                   Access::TransferWrite);
+    return [=, l = list](PassContext& ctx) { vkCmdFillBuffer(ctx.cmd(), ctx.buffer(l), 0, SGB_BAKE_MAPS_RETRACE_HEADER_BYTES, 0u); };
   });
-  return out;
+  BufferHandle maps;
+  const auto pass = [&](const char* name, bool retrace) {
+    g.add_pass(name, [&](PassBuilder& b) {
+      b.read(bvh.nodes, Access::SampledRead);
+      b.read(bvh.triangles, Access::SampledRead);
+      b.read(scene.vertices, Access::SampledRead);
+      b.read(paths.buffer, Access::SampledRead);
+      maps = retrace ? b.write(maps, Access::StorageReadWrite) : b.write(b.create("distance-maps", BufferDesc{texels * 4, false}));
+      list = b.write(list, Access::StorageReadWrite);
+      return [=, m = maps, l = list, node_view = bvh.node_texels, triangle_view = bvh.triangle_texels,
+              vertex_view = scene.vertex_texels, path_view = paths.texels](PassContext& ctx) {
+        const uint32_t spec[] = {retrace ? 1u : 0u};
+        vk::ComputePipeline& pipeline = ctx.pipeline("bake_maps", bindings, sizeof(gpu::BakeMapsParams), spec);
+        ctx.bind(pipeline, vk::DescriptorWriter()
+                               .uniform_texel_buffer(SGB_BAKE_MAPS_BINDING_NODES, node_view)
+                               .uniform_texel_buffer(SGB_BAKE_MAPS_BINDING_TRIANGLES, triangle_view)
+                               .uniform_texel_buffer(SGB_BAKE_MAPS_BINDING_VERTICES, vertex_view)
+                               .storage_buffer(SGB_BAKE_MAPS_BINDING_MAPS, ctx.buffer(m))
+                               .uniform_texel_buffer(SGB_BAKE_MAPS_BINDING_PATHS, path_view)
+                               .storage_buffer(SGB_BAKE_MAPS_BINDING_RETRACE, ctx.buffer(l)));
+        ctx.push_constants(pipeline, params);
+        if (retrace)  // a grid-stride loop over the list, whose length only the device knows
+          ctx.dispatch(uint32_t(std::min<uint64_t>((texels + SGB_BAKE_MAPS_GROUP - 1) / SGB_BAKE_MAPS_GROUP,
+                                                   SGB_BAKE_MAPS_RETRACE_GROUPS)));
+        else
+          ctx.dispatch(params.tiles_per_side * params.tiles_per_side, params.vertex_count);
+      };
+    });
+  };
+  pass("bake-maps", false);
+  pass("bake-maps-retrace", true);
+  return {maps, list};
 }
 
 DeviceMapBaker::DeviceMapBaker(vk::Context& context, const Scene& scene, const Bvh& bvh)
@@ -65,10 +89,10 @@ DeviceMapBaker::Result DeviceMapBaker::bake(const MapBakeSettings& st, uint32_t 
   if (out.size() != uint64_t(r) * r * count)
     throw Error(fmt::format("bake: output holds {} floats, expected {} ({} vertices x {} texels)", out.size(),
                             uint64_t(r) * r * count, count, uint64_t(r) * r));
-  if (row_bytes > max_batch_bytes)
-    throw Error(fmt::format("bake: one {}x{} map is {} bytes, more than the batch budget of {} bytes; raise the "
-                            "budget or lower the resolution",
-                            r, r, row_bytes, max_batch_bytes));
+  if (2 * row_bytes > max_batch_bytes)
+    throw Error(fmt::format("bake: one {}x{} map and its retrace list take {} bytes, more than the batch budget of {} "
+                            "bytes; raise the budget or lower the resolution",
+                            r, r, 2 * row_bytes, max_batch_bytes));
   const uint64_t vtexels = uint64_t(visibility_resolution) * visibility_resolution;
   if (visibility_resolution > 0) {
     check_visibility_resolution(r, visibility_resolution);
@@ -76,10 +100,11 @@ DeviceMapBaker::Result DeviceMapBaker::bake(const MapBakeSettings& st, uint32_t 
       throw Error(fmt::format("bake: visibility output holds {} floats, expected {} ({} vertices x {} texels)",
                               visibility_out.size(), vtexels * count, count, vtexels));
   }
-  // Rows per batch: the byte budget, the storage-buffer range, and 65535 groups in y.
-  const uint64_t range = context_.properties().limits.maxStorageBufferRange;
-  const uint32_t batch =
-      uint32_t(std::min<uint64_t>({max_batch_bytes / row_bytes, range / row_bytes, 65535u, uint64_t(count)}));
+  // Rows per batch: the byte budget (the maps and the retrace list, 4 bytes per texel each), the
+  // storage-buffer range, and 65535 groups in y.
+  const uint64_t range = context_.properties().limits.maxStorageBufferRange - SGB_BAKE_MAPS_RETRACE_HEADER_BYTES;
+  const uint32_t batch = uint32_t(std::max<uint64_t>(
+      1, std::min<uint64_t>({max_batch_bytes / (2 * row_bytes), range / row_bytes, 65535u, uint64_t(count)})));
   Result result;
   gpu::BakeMapsParams params{};
   params.resolution = r;
@@ -91,6 +116,9 @@ DeviceMapBaker::Result DeviceMapBaker::bake(const MapBakeSettings& st, uint32_t 
     Scene moved = scene_;
     moved.positions = bake_origins(scene_, offset);
     origins_scene_ = std::make_unique<DeviceScene>(executor_, moved, bvh_);
+    const std::vector<gpu::BvhChild> paths = bvh_origin_path_texels(bvh_, moved.positions);
+    origin_paths_ = passes::PersistentBuffer::upload(executor_, "bake-origin-paths", paths.data(),
+                                                     paths.size() * sizeof(paths[0]), VK_FORMAT_R32G32B32A32_UINT);
     origins_offset_ = offset;
   }
   for (uint32_t done = 0; done < count; done += batch) {
@@ -98,8 +126,11 @@ DeviceMapBaker::Result DeviceMapBaker::bake(const MapBakeSettings& st, uint32_t 
     params.vertex_count = std::min(batch, count - done);
     Graph g;
     const passes::SceneBuffers buffers = origins_scene_->import(g);
-    BufferHandle maps = add_bake_maps_pass(g, buffers.bvh, buffers.vertices, params);
+    const OriginPathBuffer paths{origin_paths_->import(g), origin_paths_->texel_view()};
+    const BakeMapsOutput baked = add_bake_maps_pass(g, buffers, paths, params);
+    const BufferHandle maps = baked.maps;
     BufferHandle readback = passes::add_buffer_readback_pass(g, "readback-maps", maps);
+    BufferHandle retrace_readback = passes::add_buffer_readback_pass(g, "readback-retrace-count", baked.retrace_list, 4);
     BufferHandle vis_readback;
     if (visibility_resolution > 0) {
       const BufferHandle ssdf = add_bake_visibility_pass(
@@ -108,10 +139,13 @@ DeviceMapBaker::Result DeviceMapBaker::bake(const MapBakeSettings& st, uint32_t 
     }
     const ExecutionReport report = executor_.execute(g);
     for (const PassTiming& t : report.passes) {
-      if (t.name == "bake-maps") result.gpu_ms += t.gpu_ms;
+      if (t.name == "bake-maps" || t.name == "bake-maps-retrace") result.gpu_ms += t.gpu_ms;
       if (t.name == "bake-visibility") result.visibility_gpu_ms += t.gpu_ms;
     }
     std::memcpy(out.data() + uint64_t(done) * r * r, executor_.mapped(g, readback), params.vertex_count * row_bytes);
+    uint32_t retraced = 0;
+    std::memcpy(&retraced, executor_.mapped(g, retrace_readback), sizeof(retraced));
+    result.retraced_rays += retraced;
     if (visibility_resolution > 0)
       std::memcpy(visibility_out.data() + uint64_t(done) * vtexels, executor_.mapped(g, vis_readback),
                   params.vertex_count * vtexels * sizeof(float));

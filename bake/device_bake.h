@@ -9,15 +9,28 @@
 
 #include "bake/cpu_bake.h"
 #include "frame/device_scene.h"
+#include "passes/persistent_buffer.h"
 #include "graph/graph_executor.h"
 #include "scene/bvh.h"
 #include "shared/bake_maps.h"
 
 namespace sgb::bake {
 
-// Pass "bake-maps": returns "distance-maps" (params.vertex_count rows of R * R floats).
-graph::BufferHandle add_bake_maps_pass(graph::Graph& graph, const passes::BvhBuffers& bvh,
-                                       graph::BufferHandle vertices, const gpu::BakeMapsParams& params);
+// The bake origins' paths down the BVH (bvh_origin_path_texels), indexed by scene vertex.
+struct OriginPathBuffer {
+  graph::BufferHandle buffer;
+  VkBufferView texels = VK_NULL_HANDLE;  // RGBA32UI uniform texel buffer view of `buffer`
+};
+
+struct BakeMapsOutput {
+  graph::BufferHandle maps;          // "distance-maps": params.vertex_count rows of R * R floats
+  graph::BufferHandle retrace_list;  // "bake-retrace-list": its first uint counts the rays retraced
+};
+
+// Passes "bake-maps" and "bake-maps-retrace" (shaders/bake_maps.comp). `scene` is a DeviceScene of
+// the bake origins (its vertex positions are the rays' origins).
+BakeMapsOutput add_bake_maps_pass(graph::Graph& graph, const passes::SceneBuffers& scene, const OriginPathBuffer& paths,
+                                  const gpu::BakeMapsParams& params);
 
 class DeviceMapBaker {
  public:
@@ -28,6 +41,7 @@ class DeviceMapBaker {
     double gpu_ms = 0.0;             // the bake-maps passes alone
     double visibility_gpu_ms = 0.0;  // the bake-visibility passes
     uint64_t rays = 0;
+    uint64_t retraced_rays = 0;  // rays whose stack outgrew the registers, traced again with the full stack
     uint32_t batches = 0;
   };
   // Maps of vertices [first, first + count) into `out`, as bake_maps_embree. `max_batch_bytes`
@@ -51,6 +65,7 @@ class DeviceMapBaker {
   // The scene with every position replaced by its bake origin (bake_origins) for the offset
   // origins_offset_: the shader's vertex buffer, built at the first bake with that offset.
   std::unique_ptr<DeviceScene> origins_scene_;
+  std::unique_ptr<passes::PersistentBuffer> origin_paths_;  // bvh_origin_path_texels of those origins
   float origins_offset_ = -1.0f;
 };
 

@@ -1,7 +1,15 @@
 #version 460
 // bake-maps: per-vertex hemisphere distance maps (issue 5, METHOD.md sections 1 and 3). Group
 // (tile, vertex): 8 x 8 texels of one vertex's map, traced from the vertex's bake origin (the
-// vertex moved off its surface: bake/cpu_bake.h), in the vertex frame of shared/hemisphere.h; each texel gets s / (s + d), 0 for a miss.
+// vertex moved off its surface: bake/cpu_bake.h), in the vertex frame of shared/hemisphere.h; each
+// texel gets s / (s + d), 0 for a miss.
+//
+// Two variants (constant kRetrace). The trace keeps the traversal stack in registers only
+// (lib/bvh.glsl); a ray that needs a deeper stack (0.15% of the paper scene's) stops, stores
+// -t_max so far in its texel and appends the texel to the retrace list. The retrace walks that
+// list and traces those rays again from the root with the full stack, starting from that t_max.
+// Traced inline instead, as sgb_trace_ex does, the full-stack loop would run one masked iteration
+// for every row of 8 rays (lavapipe runs a loop's body at least once): 5% of the bake's time.
 #extension GL_GOOGLE_include_directive : require
 
 #include "shared/bake_maps.h"
@@ -9,35 +17,79 @@
 
 layout(local_size_x = SGB_BAKE_MAPS_TILE, local_size_y = SGB_BAKE_MAPS_TILE) in;
 
+layout(constant_id = 0) const bool kRetrace = false;
+
 layout(binding = SGB_BAKE_MAPS_BINDING_NODES) uniform usamplerBuffer bvh_node_texels;
 layout(binding = SGB_BAKE_MAPS_BINDING_TRIANGLES) uniform samplerBuffer bvh_triangle_texels;
-layout(std430, binding = SGB_BAKE_MAPS_BINDING_VERTICES) readonly buffer Vertices { SceneVertex vertices[]; };
-layout(std430, binding = SGB_BAKE_MAPS_BINDING_MAPS) writeonly buffer Maps { float maps[]; };
+// Texel 2i: vertex i's ray origin, 2i + 1 its normal (a texel fetch: a storage buffer's load is a
+// loop over the lanes on lavapipe, even at an address they share).
+layout(binding = SGB_BAKE_MAPS_BINDING_VERTICES) uniform samplerBuffer vertex_texels;
+layout(std430, binding = SGB_BAKE_MAPS_BINDING_MAPS) buffer Maps { float maps[]; };
+layout(binding = SGB_BAKE_MAPS_BINDING_PATHS) uniform usamplerBuffer bvh_origin_paths;
+layout(std430, binding = SGB_BAKE_MAPS_BINDING_RETRACE) buffer Retrace {
+  uint retrace_count;
+  uint retrace_pad[3];
+  uint retrace_texels[];  // batch texel index: row * R^2 + j * R + i
+};
 layout(push_constant, std430) uniform Params { BakeMapsParams params; };
 
 #define SGB_BVH_GROUP_SIZE SGB_BAKE_MAPS_GROUP
+#define SGB_BVH_ORIGIN_PATHS
 #include "lib/bvh.glsl"
 
-void main() {
+SgbRayQuery texel_ray(int vertex, uint i, uint j) {
+  vec3 n = texelFetch(vertex_texels, 2 * vertex + 1).xyz;
+  float r = float(params.resolution);
+  vec3 d = sgb_vertex_frame(n) * sgb_hemisphere_direction(vec2((float(i) + 0.5f) / r, (float(j) + 0.5f) / r));
+  vec3 origin = texelFetch(vertex_texels, 2 * vertex).xyz;  // bake_origins: already off the surface
+  return sgb_make_ray_query(origin, d, 0.0);
+}
+
+void trace() {
   uint row = gl_WorkGroupID.y;
   if (row >= params.vertex_count) return;
   uint tile = gl_WorkGroupID.x;
   uint i = (tile % params.tiles_per_side) * SGB_BAKE_MAPS_TILE + gl_LocalInvocationID.x;
   uint j = (tile / params.tiles_per_side) * SGB_BAKE_MAPS_TILE + gl_LocalInvocationID.y;
-  // Every invocation reaches sgb_trace (its shared stack is per invocation); out-of-map texels
-  // trace a zero-length ray and write nothing.
+  // Every invocation reaches the traversal (its shared stack is per invocation); out-of-map
+  // texels trace a zero-length ray and write nothing.
   bool inside = i < params.resolution && j < params.resolution;
-  SceneVertex v = vertices[params.first_vertex + row];
-  vec3 n = v.normal.xyz;
-  float r = float(params.resolution);
-  vec3 d = sgb_vertex_frame(n) * sgb_hemisphere_direction(vec2((float(i) + 0.5f) / r, (float(j) + 0.5f) / r));
-  vec3 origin = v.position.xyz;  // bake_origins: already off the surface
-  SgbRayQuery q = sgb_make_ray_query(origin, d, 0.0);
+  int vertex = int(params.first_vertex + row);
+  SgbRayQuery q = texel_ray(vertex, i, j);
   float t = inside ? 1.0 / 0.0 : 0.0;
   vec2 uv;
-  uint tri = sgb_trace_ex(q, t, uv, SGB_BVH_INVALID, false, true);  // all of a group's rays start at one vertex
+  bool overflow;
+  // All of a group's rays start at one vertex: its path down the tree was computed once.
+  uint tri = sgb_trace_loop(q, t, uv, SGB_BVH_INVALID, false, false, vertex, false, overflow);
   if (!inside) return;
+  uint texel = row * params.resolution * params.resolution + j * params.resolution + i;
+  if (overflow) {
+    retrace_texels[atomicAdd(retrace_count, 1u)] = texel;
+    maps[texel] = -t;  // t_max so far (> 0, or infinite): the retrace starts from it
+    return;
+  }
+  maps[texel] = tri == SGB_BVH_INVALID ? 0.0 : sgb_encode_distance(t, params.distance_scale);
+}
+
+void retrace() {
   uint texels = params.resolution * params.resolution;
-  maps[row * texels + j * params.resolution + i] =
-      tri == SGB_BVH_INVALID ? 0.0 : sgb_encode_distance(t, params.distance_scale);
+  uint count = retrace_count;
+  uint stride = gl_NumWorkGroups.x * SGB_BAKE_MAPS_GROUP;
+  for (uint k = gl_WorkGroupID.x * SGB_BAKE_MAPS_GROUP + gl_LocalInvocationIndex; k < count; k += stride) {
+    uint texel = retrace_texels[k];
+    uint row = texel / texels, ij = texel % texels;
+    SgbRayQuery q = texel_ray(int(params.first_vertex + row), ij % params.resolution, ij / params.resolution);
+    float t = -maps[texel];
+    vec2 uv;
+    bool unused;
+    sgb_trace_loop(q, t, uv, SGB_BVH_INVALID, false, false, -1, true, unused);
+    maps[texel] = isinf(t) ? 0.0 : sgb_encode_distance(t, params.distance_scale);
+  }
+}
+
+void main() {
+  if (kRetrace)
+    retrace();
+  else
+    trace();
 }

@@ -158,16 +158,8 @@ struct Result {
   EqualError eq;
 };
 
-// Writes to a temporary name beside `path`, then renames: a reader never sees half a file.
 void write_atomic(const fs::path& path, const std::string& content) {
-  const fs::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary);
-    f << content;
-    f.close();
-    if (!f) throw Error(fmt::format("{}: could not write (disk full or no permission?)", tmp.string()));
-  }
-  fs::rename(tmp, path);
+  tools::write_file_atomically(path.string(), content.data(), content.size(), "bench: output");
 }
 
 std::string now_utc() {

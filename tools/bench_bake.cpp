@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   CLI::App app{"sgbounce benchmark: the bake's compute stages against the Embree CPU bake", "bench_bake"};
   std::string scene_path = SGB_DEFAULT_SCENE;
   uint32_t resolution = 128, vertices = 1024, repeats = 3, pca_rows = 1024, pca_block = 64;
+  std::string dump_maps;
   tools::DeviceFlags device;
   app.add_option("--scene,-s", scene_path, "scene manifest")->capture_default_str();
   app.add_option("--resolution,-r", resolution, "map resolution R (R x R texels)")->check(CLI::Range(1u, 1024u))->capture_default_str();
@@ -32,6 +33,9 @@ int main(int argc, char** argv) {
   app.add_option("--repeats", repeats, "runs of each bake; the median is reported")->check(CLI::Range(1u, 100u))->capture_default_str();
   app.add_option("--pca-rows", pca_rows, "rows of the PCA data-pass batch (0: skip that part)")->capture_default_str();
   app.add_option("--pca-block", pca_block, "block vectors of the PCA data pass (N_D + oversampling)")->capture_default_str();
+  app.add_option("--dump-maps", dump_maps,
+                 "write the device's maps (raw float32, the measured vertices' rows in order) to this file, to compare "
+                 "builds bit for bit");
   tools::add_device_flags(app, device);
   app.set_version_flag("--version", SGB_VERSION);
   return tools::run(app, argc, argv, [&]() -> int {
@@ -69,11 +73,15 @@ int main(int argc, char** argv) {
     // Warm-up: lavapipe compiles the pipeline at its first dispatch.
     baker.bake(st, firsts[0], chunk, std::span<float>(gpu_maps).subspan(0, chunk * texels));
     std::vector<double> device_gpu, device_wall, packets, singles;
+    uint64_t retraced = 0;
     for (uint32_t rep = 0; rep < repeats; ++rep) {
       double gpu_ms = 0.0;
       device_wall.push_back(wall([&] {
-        for (uint32_t c = 0; c < chunks; ++c)
-          gpu_ms += baker.bake(st, firsts[c], chunk, std::span<float>(gpu_maps).subspan(c * chunk * texels, chunk * texels)).gpu_ms;
+        for (uint32_t c = 0; c < chunks; ++c) {
+          const auto res = baker.bake(st, firsts[c], chunk, std::span<float>(gpu_maps).subspan(c * chunk * texels, chunk * texels));
+          gpu_ms += res.gpu_ms;
+          if (rep == 0) retraced += res.retraced_rays;
+        }
       }));
       device_gpu.push_back(gpu_ms);
       for (bool p : {true, false}) {
@@ -85,6 +93,7 @@ int main(int argc, char** argv) {
         }));
       }
     }
+    if (!dump_maps.empty()) tools::write_file_atomically(dump_maps, gpu_maps.data(), gpu_maps.size() * sizeof(float), "--dump-maps");
     uint32_t disagree = 0, within = 0, hits = 0;
     const float scale = bake::default_distance_scale(scene);
     for (size_t x = 0; x < gpu_maps.size(); ++x) {
@@ -108,6 +117,8 @@ int main(int argc, char** argv) {
     line("Embree rtcIntersect8 (CPU)", median(packets));
     line("Embree rtcIntersect1 (CPU)", median(singles));
     fmt::print("  device / best Embree: {:.2f}x the time\n", median(device_wall) / std::min(median(packets), median(singles)));
+    fmt::print("  rays retraced with the full stack (bake-maps-retrace): {} ({:.3f}%)\n", retraced,
+               100.0 * double(retraced) / double(rays));
     fmt::print("  agreement: {} hit/miss disagreements, {:.4f}% of hits within 1%\n", disagree,
                hits ? 100.0 * within / hits : 100.0);
     rusage usage{};

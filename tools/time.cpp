@@ -228,15 +228,8 @@ int main(int argc, char** argv) {
     j["peak_device_memory_bytes"] = last.memory.peak_used_bytes;
     if (!json_path.empty()) {
       // Written whole or not at all: a temporary file renamed over the target.
-      const std::string tmp = json_path + ".tmp";
-      {
-        std::ofstream f(tmp);
-        if (!f) throw Error(fmt::format("--json {}: cannot open {} for writing (does the folder exist?)", json_path, tmp));
-        f << j.dump(2) << "\n";
-        f.close();
-        if (!f) throw Error(fmt::format("--json {}: writing {} failed (disk full?)", json_path, tmp));
-      }
-      std::filesystem::rename(tmp, json_path);
+      const std::string text = j.dump(2) + "\n";
+      tools::write_file_atomically(json_path, text.data(), text.size(), "--json");
       fmt::print("time: wrote {}\n", json_path);
     }
     if (context.validation_message_count())

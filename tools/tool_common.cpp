@@ -3,6 +3,8 @@
 #include <fmt/format.h>
 
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 
 #include "core/error.h"
 #include "image/environment_map.h"
@@ -78,6 +80,22 @@ FrameSettings frame_settings(const LoadedScene& loaded) {
   f.env_intensity = m.env_intensity;
   f.exposure_ev = m.exposure_ev;
   return f;
+}
+
+void write_file_atomically(const std::string& path, const void* data, size_t bytes, const std::string& what) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream f(tmp, std::ios::binary);
+    if (!f) throw Error(fmt::format("{} {}: cannot open {} for writing (does the folder exist?)", what, path, tmp));
+    f.write(static_cast<const char*>(data), std::streamsize(bytes));
+    f.close();
+    if (!f) {
+      std::error_code ignored;
+      std::filesystem::remove(tmp, ignored);
+      throw Error(fmt::format("{} {}: writing {} failed (disk full or no permission?)", what, path, tmp));
+    }
+  }
+  std::filesystem::rename(tmp, path);
 }
 
 }  // namespace sgb::tools

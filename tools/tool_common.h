@@ -55,4 +55,8 @@ inline void add_environment_flag(CLI::App& app, std::string& environment) {
 
 FrameSettings frame_settings(const LoadedScene& loaded);
 
+// Writes `bytes` to a temporary name beside `path`, then renames it over `path`: a reader never
+// sees half a file. Throws sgb::Error naming `what` (the option, say) when writing fails.
+void write_file_atomically(const std::string& path, const void* data, size_t bytes, const std::string& what);
+
 }  // namespace sgb::tools

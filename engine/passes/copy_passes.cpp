@@ -1,5 +1,7 @@
 #include "passes/copy_passes.h"
 
+#include <algorithm>
+
 #include "graph/graph_executor.h"
 
 namespace sgb::passes {
@@ -51,8 +53,9 @@ BufferHandle add_image_readback_pass(Graph& g, const std::string& name, ImageHan
   return out;
 }
 
-BufferHandle add_buffer_readback_pass(Graph& g, const std::string& name, BufferHandle buffer) {
-  const uint64_t bytes = g.resources().at(buffer.index).buffer.size_bytes;
+BufferHandle add_buffer_readback_pass(Graph& g, const std::string& name, BufferHandle buffer, uint64_t first_bytes) {
+  const uint64_t size = g.resources().at(buffer.index).buffer.size_bytes;
+  const uint64_t bytes = first_bytes == 0 ? size : std::min(first_bytes, size);
   BufferHandle out;
   g.add_pass(name, [&](PassBuilder& b) {
     BufferHandle src = b.read(buffer, Access::TransferRead);

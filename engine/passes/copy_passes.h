@@ -21,7 +21,9 @@ graph::BufferHandle add_upload_pass(graph::Graph& graph, const std::string& name
 // exports it for host reading (GraphExecutor::mapped after execute).
 graph::BufferHandle add_image_readback_pass(graph::Graph& graph, const std::string& name, graph::ImageHandle image);
 
-// Copies a whole buffer into a new host-visible buffer "<name>-buffer" and exports it.
-graph::BufferHandle add_buffer_readback_pass(graph::Graph& graph, const std::string& name, graph::BufferHandle buffer);
+// Copies a whole buffer (or its first `first_bytes` bytes, when not 0) into a new host-visible
+// buffer "<name>-buffer" and exports it.
+graph::BufferHandle add_buffer_readback_pass(graph::Graph& graph, const std::string& name, graph::BufferHandle buffer,
+                                             uint64_t first_bytes = 0);
 
 }  // namespace sgb::passes

@@ -246,6 +246,33 @@ void bvh_child_bounds(const gpu::BvhHeader& h, const gpu::BvhChild& c, glm::vec3
   hi = glm::vec3(h.origin) + qhi * glm::vec3(h.scale);
 }
 
+std::vector<gpu::BvhChild> bvh_origin_path_texels(const Bvh& bvh, std::span<const glm::vec3> origins) {
+  std::vector<gpu::BvhChild> texels(origins.size());
+  const glm::vec3 grid_origin(bvh.header.origin), grid_scale(bvh.header.scale);
+  const auto inner = [](uint32_t ref) { return ref != SGB_BVH_INVALID && (ref >> SGB_BVH_COUNT_SHIFT) == 0u; };
+  // The shader's containment test (sgb_child_contains), in grid units.
+  const auto contains = [](const gpu::BvhChild& c, glm::vec3 p) {
+    const glm::vec3 lo(float(c.lo_xy & 0xFFFFu), float(c.lo_xy >> 16), float(c.lo_z_hi_x & 0xFFFFu));
+    const glm::vec3 hi(float(c.lo_z_hi_x >> 16), float(c.hi_yz & 0xFFFFu), float(c.hi_yz >> 16));
+    return c.ref != SGB_BVH_INVALID && glm::all(glm::greaterThanEqual(p, lo)) && glm::all(glm::lessThanEqual(p, hi));
+  };
+  for (size_t v = 0; v < origins.size(); ++v) {
+    const glm::vec3 p = (origins[v] - grid_origin) / grid_scale;
+    const uint32_t first = uint32_t(texels.size());
+    uint32_t cur = bvh.nodes.empty() ? SGB_BVH_INVALID : 0u;
+    while (inner(cur)) {
+      const gpu::BvhNode& node = bvh.nodes[cur];
+      const bool in_left = contains(node.left, p), in_right = contains(node.right, p);
+      if (!in_left && !in_right) break;
+      const gpu::BvhChild& other = in_left ? node.right : node.left;
+      if (other.ref != SGB_BVH_INVALID) texels.push_back(other);
+      cur = in_left ? node.left.ref : node.right.ref;
+    }
+    texels[v] = gpu::BvhChild{first, uint32_t(texels.size()) - first, cur, 0u};
+  }
+  return texels;
+}
+
 Bvh build_bvh(std::span<const glm::vec3> positions, std::span<const glm::uvec3> triangles, const BvhBuildOptions& options) {
   check_input(positions, triangles);
   const auto start = std::chrono::steady_clock::now();

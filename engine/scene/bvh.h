@@ -44,6 +44,11 @@ std::vector<uint32_t> bvh_node_texels(const Bvh& bvh);
 // Decodes a child's box on the host exactly as the shaders do (tests).
 void bvh_child_bounds(const gpu::BvhHeader& header, const gpu::BvhChild& child, glm::vec3& lo, glm::vec3& hi);
 
+// The texels of an origin-path buffer (layout: shared/bvh.h) for rays that start at `origins`:
+// for each origin, the way down from the root through the boxes that hold it and the siblings met
+// on it, which lib/bvh.glsl's sgb_bvh_start_on_path reads instead of descending per ray.
+std::vector<gpu::BvhChild> bvh_origin_path_texels(const Bvh& bvh, std::span<const glm::vec3> origins);
+
 // Throws sgb::InputError for non-finite positions or out-of-range indices, sgb::Error when Embree
 // fails or the tree is deeper than SGB_BVH_MAX_DEPTH. An empty triangle list gives a root with two
 // empty children (every ray misses).

@@ -287,6 +287,33 @@ void sgb_bvh_descend(SgbRayQuery q, SgbBvhGrid grid, float t_max, inout SgbBvhWa
   }
 }
 
+#ifdef SGB_BVH_ORIGIN_PATHS
+// sgb_bvh_descend's steps for a ray whose origin's path was computed ahead (on the host: the
+// including shader declares `uniform usamplerBuffer bvh_origin_paths`, layout in shared/bvh.h):
+// the siblings met on the way down from the root to the deepest box holding the origin, in the
+// order the descent meets them, and that deepest node. Each sibling the ray hits is pushed, as the
+// descent does; the path itself depends on the origin only, so the containment tests and the
+// fetches of the nodes on it are done once per origin instead of once per ray.
+void sgb_bvh_start_on_path(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint path, inout SgbBvhWalk w) {
+  uvec4 head = texelFetch(bvh_origin_paths, int(path));
+  for (uint k = 0u; k < head.y; ++k) {
+    uvec4 other = texelFetch(bvh_origin_paths, int(head.x + k));
+    float t_other;
+    if (sgb_ray_child_box(q, grid, other, t_max, t_other)) {
+      if (sgb_bvh_registers_full(w)) {
+        w.overflow = true;
+        break;
+      }
+      // Written out as in sgb_bvh_descend.
+      w.below1 = uvec4(w.below0.w, w.below1.xyz);
+      w.below0 = uvec4(w.top, w.below0.xyz);
+      w.top = other.w;
+    }
+  }
+  w.cur = head.z;
+}
+#endif
+
 // The traversal loop. Every iteration does two node steps and one triangle test:
 // lavapipe runs both sides of every `if` and at least one iteration of every loop (NOTES.md,
 // issue 7), so a loop over a leaf's triangles inside the node loop cost two triangle tests per
@@ -294,7 +321,7 @@ void sgb_bvh_descend(SgbRayQuery q, SgbBvhGrid grid, float t_max, inout SgbBvhWa
 // then becomes the pending leaf, whose triangles are tested one per iteration alongside the node
 // steps. full_stack is a constant at every call, so the other variant's code is folded away.
 uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore_triangle, bool any_hit,
-                    bool descend_to_origin, const bool full_stack, out bool overflow) {
+                    bool descend_to_origin, int origin_path, const bool full_stack, out bool overflow) {
   SgbBvhWalk w;
   w.sp = 0;
   w.top = SGB_BVH_INVALID;
@@ -309,6 +336,9 @@ uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint igno
   hit_uv = vec2(0.0);
   SgbBvhGrid grid = sgb_bvh_grid(q);
   if (!full_stack && descend_to_origin) sgb_bvh_descend(q, grid, t_max, w);
+#ifdef SGB_BVH_ORIGIN_PATHS
+  if (!full_stack && origin_path >= 0) sgb_bvh_start_on_path(q, grid, t_max, uint(origin_path), w);
+#endif
   while (true) {
     // One triangle of the pending leaf.
     if (w.leaf_first < w.leaf_end) {
@@ -345,13 +375,13 @@ uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint igno
 // root but with the t_max found so far; when no lane overflows, that second loop costs one masked
 // iteration.
 uint sgb_trace_ex(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore_triangle, bool any_hit,
-                  bool descend_to_origin) {
+                  bool descend_to_origin, int origin_path) {
   bool overflow;
-  uint hit_triangle = sgb_trace_loop(q, t_max, hit_uv, ignore_triangle, any_hit, descend_to_origin, false, overflow);
+  uint hit_triangle = sgb_trace_loop(q, t_max, hit_uv, ignore_triangle, any_hit, descend_to_origin, origin_path, false, overflow);
   if (overflow) {
     vec2 uv;
     bool unused;
-    uint again = sgb_trace_loop(q, t_max, uv, ignore_triangle, any_hit, false, true, unused);
+    uint again = sgb_trace_loop(q, t_max, uv, ignore_triangle, any_hit, false, -1, true, unused);
     if (again != SGB_BVH_INVALID) {
       hit_triangle = again;
       hit_uv = uv;
@@ -361,7 +391,7 @@ uint sgb_trace_ex(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore
 }
 
 uint sgb_trace(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore_triangle, bool any_hit) {
-  return sgb_trace_ex(q, t_max, hit_uv, ignore_triangle, any_hit, false);
+  return sgb_trace_ex(q, t_max, hit_uv, ignore_triangle, any_hit, false, -1);
 }
 
 #endif

@@ -11,8 +11,12 @@
 #define SGB_BAKE_MAPS_GROUP 64
 #define SGB_BAKE_MAPS_BINDING_NODES 0      // uniform texel buffer (BVH nodes)
 #define SGB_BAKE_MAPS_BINDING_TRIANGLES 1  // uniform texel buffer (BVH triangles)
-#define SGB_BAKE_MAPS_BINDING_VERTICES 2   // storage buffer of SceneVertex, read
-#define SGB_BAKE_MAPS_BINDING_MAPS 3       // storage buffer of float, written: batch rows of R * R
+#define SGB_BAKE_MAPS_BINDING_VERTICES 2   // uniform texel buffer (RGBA32F): SceneVertex texels
+#define SGB_BAKE_MAPS_BINDING_MAPS 3       // storage buffer of float: batch rows of R * R
+#define SGB_BAKE_MAPS_BINDING_PATHS 4      // uniform texel buffer (RGBA32UI): the origins' paths (shared/bvh.h)
+#define SGB_BAKE_MAPS_BINDING_RETRACE 5    // storage buffer: count, 3 pads, then batch texel indices
+#define SGB_BAKE_MAPS_RETRACE_HEADER_BYTES 16
+#define SGB_BAKE_MAPS_RETRACE_GROUPS 256   // groups of the retrace's grid-stride loop (at most)
 
 SGB_GPU_BEGIN
 struct BakeMapsParams {

@@ -17,6 +17,10 @@
 //   empty:      ref == SGB_BVH_INVALID (never followed; a scene with a leaf root has one)
 // Triangle buffer (samplerBuffer, RGBA32F): 3 texels per triangle in leaf order (v0.xyz + scene
 // triangle id bits, v1.xyz, v2.xyz); spatial splits may reference a triangle from several leaves.
+// Origin-path buffer (usamplerBuffer, RGBA32UI; bvh_origin_path_texels): for rays that share an
+// origin (a bake vertex's), texel i is origin i's head (first record texel, record count, the
+// deepest node whose box holds the origin or the child ref where the way down stops, 0); its
+// records are BvhChild texels, the siblings of the nodes on that way, root first.
 #include "shared/common.h"
 
 #define SGB_BVH_INVALID 0xFFFFFFFFu

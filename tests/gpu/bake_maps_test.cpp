@@ -40,8 +40,9 @@ TEST_F(BakeMapsTest, MatchesTheEmbreeBakeOnThePaperScene) {
   std::vector<float> gpu_maps(count * texels), cpu_maps(count * texels);
   bake::DeviceMapBaker baker(*context, scene, bvh);
   std::vector<float> one(texels);
+  uint64_t retraced = 0;
   for (uint32_t k = 0; k < count; ++k) {
-    baker.bake(st, chosen[k], 1, one);
+    retraced += baker.bake(st, chosen[k], 1, one).retraced_rays;
     std::copy(one.begin(), one.end(), gpu_maps.begin() + k * texels);
     bake::bake_maps_embree(scene, embree, st, chosen[k], 1, std::span<float>(cpu_maps).subspan(k * texels, texels));
   }
@@ -66,6 +67,11 @@ TEST_F(BakeMapsTest, MatchesTheEmbreeBakeOnThePaperScene) {
               "%.4f%% within 1%%, worst %.3g\n",
               gpu_maps.size(), misses, miss_disagree, median, 100.0 * within, rel.back());
   EXPECT_GT(misses, gpu_maps.size() / 10) << "the sky is visible from most vertices";
+  // Rays whose traversal stack outgrew the registers were traced again (bake-maps-retrace); they
+  // are part of the comparison above, and none may keep the trace's marker (a negative value).
+  std::printf("bake-maps: %llu of %zu rays retraced with the full stack\n", (unsigned long long)retraced, gpu_maps.size());
+  EXPECT_GT(retraced, gpu_maps.size() / 1000) << "the paper scene has rays that need the full stack";
+  EXPECT_TRUE(std::none_of(gpu_maps.begin(), gpu_maps.end(), [](float y) { return y < 0.0f; }));
   EXPECT_LE(median, 1e-4);
   EXPECT_GE(within, 0.999);
   // A ray through an edge may hit or pass on either side: allow a handful, not a pattern.
@@ -81,7 +87,8 @@ TEST_F(BakeMapsTest, BatchingDoesNotChangeTheMaps) {
   std::vector<float> whole(count * 400), batched(count * 400);
   bake::DeviceMapBaker baker(*context, scene, bvh);
   const auto a = baker.bake(st, 100, count, whole);
-  const auto b = baker.bake(st, 100, count, batched, 3 * 400 * sizeof(float));
+  // 3 rows a batch: each row takes 400 floats of maps and 400 entries of the retrace list.
+  const auto b = baker.bake(st, 100, count, batched, 3 * 2 * 400 * sizeof(float));
   EXPECT_EQ(a.batches, 1u);
   EXPECT_EQ(b.batches, 13u);
   EXPECT_EQ(whole, batched);

@@ -101,6 +101,9 @@ TEST_F(BakeVisibilityTest, ChainedAfterBakeMapsMatchesTheHostOnTheBunny) {
   Scene origins = scene;  // the bake-maps kernel reads its ray origins from the vertex buffer
   origins.positions = bake::bake_origins(scene, bake::default_normal_offset(scene));
   const DeviceScene device_scene(executor, origins, bvh);
+  const std::vector<gpu::BvhChild> path_texels = bvh_origin_path_texels(bvh, origins.positions);
+  const auto paths = passes::PersistentBuffer::upload(executor, "bake-origin-paths", path_texels.data(),
+                                                      path_texels.size() * sizeof(path_texels[0]), VK_FORMAT_R32G32B32A32_UINT);
   const uint32_t r = 128, first = 300, count = 40;
   gpu::BakeMapsParams mp{};
   mp.first_vertex = first;
@@ -113,7 +116,8 @@ TEST_F(BakeVisibilityTest, ChainedAfterBakeMapsMatchesTheHostOnTheBunny) {
   for (uint32_t rv : {32u, 64u}) {
     graph::Graph g;
     const passes::SceneBuffers buffers = device_scene.import(g);
-    const graph::BufferHandle maps = bake::add_bake_maps_pass(g, buffers.bvh, buffers.vertices, mp);
+    const bake::OriginPathBuffer path_buffer{paths->import(g), paths->texel_view()};
+    const graph::BufferHandle maps = bake::add_bake_maps_pass(g, buffers, path_buffer, mp).maps;
     const graph::BufferHandle ssdf = bake::add_bake_visibility_pass(g, maps, bake::bake_visibility_params(count, r, rv));
     const graph::BufferHandle maps_back = passes::add_buffer_readback_pass(g, "readback-maps", maps);
     const graph::BufferHandle ssdf_back = passes::add_buffer_readback_pass(g, "readback-ssdf", ssdf);

@@ -534,6 +534,84 @@ TEST(BvhBuild, OutOfRangeIndicesAreInputErrorsNamingTheTriangle) {
 
 // ---- Quantization ------------------------------------------------------------------------------
 
+// ---- Origin paths (bvh_origin_path_texels, read by lib/bvh.glsl's sgb_bvh_start_on_path) -------
+
+// Every leaf reachable from `ref` (an inner node or a leaf child ref).
+void collect_leaves(const Bvh& bvh, uint32_t ref, std::vector<uint32_t>& leaves) {
+  if (ref == SGB_BVH_INVALID) return;
+  if ((ref >> SGB_BVH_COUNT_SHIFT) != 0u) {
+    leaves.push_back(ref);
+    return;
+  }
+  collect_leaves(bvh, bvh.nodes[ref].left.ref, leaves);
+  collect_leaves(bvh, bvh.nodes[ref].right.ref, leaves);
+}
+
+// For origins on the paper scene's vertices, inside its bounds and outside them: each origin's
+// head names its records, the records are the siblings met on a way down through boxes that hold
+// the origin (decoded as the shaders decode them), the way stops where no child holds it, and the
+// records with the deepest node cover every leaf of the tree exactly once. A traversal that starts
+// from the path (pushing the siblings the ray hits) therefore misses no triangle.
+TEST(BvhOriginPaths, SiblingsAndTheDeepestNodeCoverTheTreeOnce) {
+  const Scene& s = paper_scene();
+  const Bvh bvh = build_bvh(s.positions, s.triangles);
+  std::vector<glm::vec3> origins;
+  for (size_t v = 0; v < s.positions.size(); v += 97) origins.push_back(s.positions[v] + 1e-4f * s.normals[v]);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(-0.2f, 1.2f);  // some outside the bounds
+  for (int k = 0; k < 200; ++k)
+    origins.push_back(bvh.bounds_min + glm::vec3(u(rng), u(rng), u(rng)) * (bvh.bounds_max - bvh.bounds_min));
+  const std::vector<gpu::BvhChild> texels = bvh_origin_path_texels(bvh, origins);
+  ASSERT_GE(texels.size(), origins.size());
+  std::vector<uint32_t> all;
+  collect_leaves(bvh, 0u, all);
+  std::sort(all.begin(), all.end());
+  const glm::vec3 grid_origin(bvh.header.origin), grid_scale(bvh.header.scale);
+  uint64_t levels = 0;
+  for (size_t o = 0; o < origins.size(); ++o) {
+    const gpu::BvhChild head = texels[o];
+    ASSERT_LE(uint64_t(head.lo_xy) + head.lo_z_hi_x, texels.size()) << "origin " << o;
+    ASSERT_GE(head.lo_xy, origins.size()) << "records follow the heads";
+    const glm::vec3 p = (origins[o] - grid_origin) / grid_scale;
+    const auto holds = [&](const gpu::BvhChild& c) {
+      glm::vec3 lo, hi;
+      bvh_child_bounds(bvh.header, c, lo, hi);
+      const glm::vec3 qlo = (lo - grid_origin) / grid_scale, qhi = (hi - grid_origin) / grid_scale;
+      return c.ref != SGB_BVH_INVALID && glm::all(glm::greaterThanEqual(p, glm::round(qlo))) &&
+             glm::all(glm::lessThanEqual(p, glm::round(qhi)));
+    };
+    // Walk down again: at each node the child that holds the origin (the left when both do) is
+    // taken and the other, unless empty, must be the next record.
+    uint32_t cur = 0, next = head.lo_xy;
+    while (cur != SGB_BVH_INVALID && (cur >> SGB_BVH_COUNT_SHIFT) == 0u) {
+      const gpu::BvhNode& node = bvh.nodes[cur];
+      const bool in_left = holds(node.left), in_right = holds(node.right);
+      if (!in_left && !in_right) break;
+      const gpu::BvhChild& other = in_left ? node.right : node.left;
+      if (other.ref != SGB_BVH_INVALID) {
+        ASSERT_LT(next, head.lo_xy + head.lo_z_hi_x) << "origin " << o << ": a sibling is missing";
+        EXPECT_EQ(std::memcmp(&texels[next], &other, sizeof(other)), 0) << "origin " << o << ", record " << next;
+        ++next;
+      }
+      cur = in_left ? node.left.ref : node.right.ref;
+    }
+    EXPECT_EQ(next, head.lo_xy + head.lo_z_hi_x) << "origin " << o << ": extra records";
+    EXPECT_EQ(head.hi_yz, cur) << "origin " << o;
+    levels += head.lo_z_hi_x;
+    std::vector<uint32_t> covered;
+    collect_leaves(bvh, head.hi_yz, covered);
+    for (uint32_t r = head.lo_xy; r < head.lo_xy + head.lo_z_hi_x; ++r) {
+      ASSERT_NE(texels[r].ref, SGB_BVH_INVALID) << "empty siblings are left out";
+      collect_leaves(bvh, texels[r].ref, covered);
+    }
+    std::sort(covered.begin(), covered.end());
+    ASSERT_EQ(covered, all) << "origin " << o << ": the path and its siblings must cover every leaf once";
+  }
+  std::cout << fmt::format("  origin paths: {} origins, {:.1f} siblings each on average\n", origins.size(),
+                           double(levels) / double(origins.size()));
+  EXPECT_GT(levels, 5 * origins.size()) << "origins inside the scene sit deep in the tree";
+}
+
 float ulp(float v) {
   const float a = std::fabs(v);
   return std::nextafter(a, kInf) - a;
