@@ -9,15 +9,66 @@
 #include "bake/visibility.h"
 #include "core/error.h"
 #include "passes/copy_passes.h"
+#include "shared/hemisphere.h"
 
 namespace sgb::bake {
 
 using namespace graph;
 
-BakeMapsOutput add_bake_maps_pass(Graph& g, const passes::SceneBuffers& scene, const OriginPathBuffer& paths,
+std::vector<gpu::BakeTileCone> bake_tile_cones(uint32_t r) {
+  const uint32_t side = (r + SGB_BAKE_MAPS_TILE - 1) / SGB_BAKE_MAPS_TILE;
+  std::vector<gpu::BakeTileCone> cones(size_t(side) * side);
+  std::vector<glm::dvec3> dirs;
+  for (uint32_t ty = 0; ty < side; ++ty)
+    for (uint32_t tx = 0; tx < side; ++tx) {
+      dirs.clear();
+      glm::dvec3 sum(0.0);
+      for (uint32_t j = ty * SGB_BAKE_MAPS_TILE; j < std::min(r, (ty + 1) * SGB_BAKE_MAPS_TILE); ++j)
+        for (uint32_t i = tx * SGB_BAKE_MAPS_TILE; i < std::min(r, (tx + 1) * SGB_BAKE_MAPS_TILE); ++i) {
+          const glm::vec2 s((float(i) + 0.5f) / float(r), (float(j) + 0.5f) / float(r));
+          dirs.push_back(glm::normalize(glm::dvec3(gpu::sgb_hemisphere_direction(s))));
+          sum += dirs.back();
+        }
+      const glm::dvec3 axis = glm::normalize(sum);
+      double cos_max = 1.0;
+      for (const glm::dvec3& d : dirs) cos_max = std::min(cos_max, glm::dot(d, axis));
+      const double half = std::acos(std::clamp(cos_max, -1.0, 1.0)) + 1e-3;
+      cones[size_t(ty) * side + tx].axis_cos = glm::vec4(glm::vec3(axis), float(std::cos(std::min(half, 3.14159))));
+    }
+  return cones;
+}
+
+BakeMapsOutput add_bake_maps_pass(Graph& g, const passes::SceneBuffers& scene, const BakeMapsTables& tables,
                                   const gpu::BakeMapsParams& params) {
   const passes::BvhBuffers& bvh = scene.bvh;
   const uint64_t texels = uint64_t(params.vertex_count) * params.resolution * params.resolution;
+  const uint32_t tiles = params.tiles_per_side * params.tiles_per_side;
+  BufferHandle masks;
+  g.add_pass("bake-tile-masks", [&](PassBuilder& b) {
+    b.read(bvh.nodes, Access::SampledRead);
+    b.read(scene.vertices, Access::SampledRead);
+    b.read(tables.paths, Access::SampledRead);
+    b.read(tables.cones, Access::SampledRead);
+    masks = b.write(b.create("bake-tile-masks", BufferDesc{uint64_t(tiles) * params.vertex_count * 8, false}));
+    return [=, m = masks, node_view = bvh.node_texels, vertex_view = scene.vertex_texels](PassContext& ctx) {
+      static const vk::BindingDecl mask_bindings[] = {
+          {SGB_BAKE_TILE_MASKS_BINDING_NODES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_BAKE_TILE_MASKS_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_BAKE_TILE_MASKS_BINDING_PATHS, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_BAKE_TILE_MASKS_BINDING_CONES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+          {SGB_BAKE_TILE_MASKS_BINDING_MASKS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
+      };
+      vk::ComputePipeline& pipeline = ctx.pipeline("bake_tile_masks", mask_bindings, sizeof(gpu::BakeMapsParams));
+      ctx.bind(pipeline, vk::DescriptorWriter()
+                             .uniform_texel_buffer(SGB_BAKE_TILE_MASKS_BINDING_NODES, node_view)
+                             .uniform_texel_buffer(SGB_BAKE_TILE_MASKS_BINDING_VERTICES, vertex_view)
+                             .uniform_texel_buffer(SGB_BAKE_TILE_MASKS_BINDING_PATHS, tables.path_texels)
+                             .uniform_texel_buffer(SGB_BAKE_TILE_MASKS_BINDING_CONES, tables.cone_texels)
+                             .storage_buffer(SGB_BAKE_TILE_MASKS_BINDING_MASKS, ctx.buffer(m)));
+      ctx.push_constants(pipeline, params);
+      ctx.dispatch((tiles + SGB_BAKE_TILE_MASKS_GROUP - 1) / SGB_BAKE_TILE_MASKS_GROUP, params.vertex_count);
+    };
+  });
   static const vk::BindingDecl bindings[] = {
       {SGB_BAKE_MAPS_BINDING_NODES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
       {SGB_BAKE_MAPS_BINDING_TRIANGLES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
@@ -25,6 +76,7 @@ BakeMapsOutput add_bake_maps_pass(Graph& g, const passes::SceneBuffers& scene, c
       {SGB_BAKE_MAPS_BINDING_MAPS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
       {SGB_BAKE_MAPS_BINDING_PATHS, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
       {SGB_BAKE_MAPS_BINDING_RETRACE, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
+      {SGB_BAKE_MAPS_BINDING_MASKS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
   };
   // The retrace list has room for every texel, so no ray is ever left without a result.
   BufferHandle list;
@@ -39,11 +91,12 @@ BakeMapsOutput add_bake_maps_pass(Graph& g, const passes::SceneBuffers& scene, c
       b.read(bvh.nodes, Access::SampledRead);
       b.read(bvh.triangles, Access::SampledRead);
       b.read(scene.vertices, Access::SampledRead);
-      b.read(paths.buffer, Access::SampledRead);
+      b.read(tables.paths, Access::SampledRead);
+      b.read(masks);
       maps = retrace ? b.write(maps, Access::StorageReadWrite) : b.write(b.create("distance-maps", BufferDesc{texels * 4, false}));
       list = b.write(list, Access::StorageReadWrite);
-      return [=, m = maps, l = list, node_view = bvh.node_texels, triangle_view = bvh.triangle_texels,
-              vertex_view = scene.vertex_texels, path_view = paths.texels](PassContext& ctx) {
+      return [=, m = maps, l = list, tm = masks, node_view = bvh.node_texels, triangle_view = bvh.triangle_texels,
+              vertex_view = scene.vertex_texels, path_view = tables.path_texels](PassContext& ctx) {
         const uint32_t spec[] = {retrace ? 1u : 0u};
         vk::ComputePipeline& pipeline = ctx.pipeline("bake_maps", bindings, sizeof(gpu::BakeMapsParams), spec);
         ctx.bind(pipeline, vk::DescriptorWriter()
@@ -52,7 +105,8 @@ BakeMapsOutput add_bake_maps_pass(Graph& g, const passes::SceneBuffers& scene, c
                                .uniform_texel_buffer(SGB_BAKE_MAPS_BINDING_VERTICES, vertex_view)
                                .storage_buffer(SGB_BAKE_MAPS_BINDING_MAPS, ctx.buffer(m))
                                .uniform_texel_buffer(SGB_BAKE_MAPS_BINDING_PATHS, path_view)
-                               .storage_buffer(SGB_BAKE_MAPS_BINDING_RETRACE, ctx.buffer(l)));
+                               .storage_buffer(SGB_BAKE_MAPS_BINDING_RETRACE, ctx.buffer(l))
+                               .storage_buffer(SGB_BAKE_MAPS_BINDING_MASKS, ctx.buffer(tm)));
         ctx.push_constants(pipeline, params);
         if (retrace)  // a grid-stride loop over the list, whose length only the device knows
           ctx.dispatch(uint32_t(std::min<uint64_t>((texels + SGB_BAKE_MAPS_GROUP - 1) / SGB_BAKE_MAPS_GROUP,
@@ -64,7 +118,7 @@ BakeMapsOutput add_bake_maps_pass(Graph& g, const passes::SceneBuffers& scene, c
   };
   pass("bake-maps", false);
   pass("bake-maps-retrace", true);
-  return {maps, list};
+  return {maps, list, masks};
 }
 
 DeviceMapBaker::DeviceMapBaker(vk::Context& context, const Scene& scene, const Bvh& bvh)
@@ -121,13 +175,20 @@ DeviceMapBaker::Result DeviceMapBaker::bake(const MapBakeSettings& st, uint32_t 
                                                      paths.size() * sizeof(paths[0]), VK_FORMAT_R32G32B32A32_UINT);
     origins_offset_ = offset;
   }
+  if (!tile_cones_ || tile_cones_resolution_ != r) {
+    const std::vector<gpu::BakeTileCone> cones = bake_tile_cones(r);
+    tile_cones_ = passes::PersistentBuffer::upload(executor_, "bake-tile-cones", cones.data(), cones.size() * sizeof(cones[0]),
+                                                   VK_FORMAT_R32G32B32A32_SFLOAT);
+    tile_cones_resolution_ = r;
+  }
   for (uint32_t done = 0; done < count; done += batch) {
     params.first_vertex = first + done;
     params.vertex_count = std::min(batch, count - done);
     Graph g;
     const passes::SceneBuffers buffers = origins_scene_->import(g);
-    const OriginPathBuffer paths{origin_paths_->import(g), origin_paths_->texel_view()};
-    const BakeMapsOutput baked = add_bake_maps_pass(g, buffers, paths, params);
+    const BakeMapsTables tables{origin_paths_->import(g), origin_paths_->texel_view(), tile_cones_->import(g),
+                                tile_cones_->texel_view()};
+    const BakeMapsOutput baked = add_bake_maps_pass(g, buffers, tables, params);
     const BufferHandle maps = baked.maps;
     BufferHandle readback = passes::add_buffer_readback_pass(g, "readback-maps", maps);
     BufferHandle retrace_readback = passes::add_buffer_readback_pass(g, "readback-retrace-count", baked.retrace_list, 4);

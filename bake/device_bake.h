@@ -16,20 +16,31 @@
 
 namespace sgb::bake {
 
-// The bake origins' paths down the BVH (bvh_origin_path_texels), indexed by scene vertex.
-struct OriginPathBuffer {
-  graph::BufferHandle buffer;
-  VkBufferView texels = VK_NULL_HANDLE;  // RGBA32UI uniform texel buffer view of `buffer`
+// What bake-maps reads besides the scene: the bake origins' paths down the BVH
+// (bvh_origin_path_texels, indexed by scene vertex) and the cones of the map's tiles
+// (bake_tile_cones), each with its uniform texel buffer view.
+struct BakeMapsTables {
+  graph::BufferHandle paths;
+  VkBufferView path_texels = VK_NULL_HANDLE;  // RGBA32UI
+  graph::BufferHandle cones;
+  VkBufferView cone_texels = VK_NULL_HANDLE;  // RGBA32F
 };
+
+// For an R x R map, one cone per 8 x 8 tile (row-major, as bake-maps numbers its groups) in the
+// vertex frame: the axis through the tile's texel directions and the cosine of the largest angle
+// between it and any of them, widened by 1e-3 rad for rounding.
+std::vector<gpu::BakeTileCone> bake_tile_cones(uint32_t resolution);
 
 struct BakeMapsOutput {
   graph::BufferHandle maps;          // "distance-maps": params.vertex_count rows of R * R floats
   graph::BufferHandle retrace_list;  // "bake-retrace-list": its first uint counts the rays retraced
+  graph::BufferHandle tile_masks;    // "bake-tile-masks": a uvec2 per (row, tile), shared/bake_maps.h
 };
 
-// Passes "bake-maps" and "bake-maps-retrace" (shaders/bake_maps.comp). `scene` is a DeviceScene of
-// the bake origins (its vertex positions are the rays' origins).
-BakeMapsOutput add_bake_maps_pass(graph::Graph& graph, const passes::SceneBuffers& scene, const OriginPathBuffer& paths,
+// Passes "bake-tile-masks" (shaders/bake_tile_masks.comp), "bake-maps" and "bake-maps-retrace"
+// (shaders/bake_maps.comp). `scene` is a DeviceScene of the bake origins (its vertex positions are
+// the rays' origins); `tables` were built for its BVH, its origins and params.resolution.
+BakeMapsOutput add_bake_maps_pass(graph::Graph& graph, const passes::SceneBuffers& scene, const BakeMapsTables& tables,
                                   const gpu::BakeMapsParams& params);
 
 class DeviceMapBaker {
@@ -66,6 +77,8 @@ class DeviceMapBaker {
   // origins_offset_: the shader's vertex buffer, built at the first bake with that offset.
   std::unique_ptr<DeviceScene> origins_scene_;
   std::unique_ptr<passes::PersistentBuffer> origin_paths_;  // bvh_origin_path_texels of those origins
+  std::unique_ptr<passes::PersistentBuffer> tile_cones_;    // bake_tile_cones(tile_cones_resolution_)
+  uint32_t tile_cones_resolution_ = 0;
   float origins_offset_ = -1.0f;
 };
 

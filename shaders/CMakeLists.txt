@@ -8,6 +8,7 @@ sgb_add_shader_library(sgb_shaders
     gbuffer.comp
     tonemap_preview.comp
     bake_maps.comp
+    bake_tile_masks.comp
     pca_project.comp
     pca_accumulate.comp
     pca_mean.comp

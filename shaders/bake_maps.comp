@@ -31,6 +31,7 @@ layout(std430, binding = SGB_BAKE_MAPS_BINDING_RETRACE) buffer Retrace {
   uint retrace_pad[3];
   uint retrace_texels[];  // batch texel index: row * R^2 + j * R + i
 };
+layout(std430, binding = SGB_BAKE_MAPS_BINDING_MASKS) readonly buffer Masks { uvec2 tile_masks[]; };  // bake-tile-masks
 layout(push_constant, std430) uniform Params { BakeMapsParams params; };
 
 #define SGB_BVH_GROUP_SIZE SGB_BAKE_MAPS_GROUP
@@ -60,7 +61,8 @@ void trace() {
   vec2 uv;
   bool overflow;
   // All of a group's rays start at one vertex: its path down the tree was computed once.
-  uint tri = sgb_trace_loop(q, t, uv, SGB_BVH_INVALID, false, false, vertex, false, overflow);
+  uvec2 mask = tile_masks[row * params.tiles_per_side * params.tiles_per_side + tile];
+  uint tri = sgb_trace_loop(q, t, uv, SGB_BVH_INVALID, false, false, vertex, mask, false, overflow);
   if (!inside) return;
   uint texel = row * params.resolution * params.resolution + j * params.resolution + i;
   if (overflow) {
@@ -82,7 +84,7 @@ void retrace() {
     float t = -maps[texel];
     vec2 uv;
     bool unused;
-    sgb_trace_loop(q, t, uv, SGB_BVH_INVALID, false, false, -1, true, unused);
+    sgb_trace_loop(q, t, uv, SGB_BVH_INVALID, false, false, -1, uvec2(0u), true, unused);
     maps[texel] = isinf(t) ? 0.0 : sgb_encode_distance(t, params.distance_scale);
   }
 }

@@ -294,9 +294,18 @@ void sgb_bvh_descend(SgbRayQuery q, SgbBvhGrid grid, float t_max, inout SgbBvhWa
 // order the descent meets them, and that deepest node. Each sibling the ray hits is pushed, as the
 // descent does; the path itself depends on the origin only, so the containment tests and the
 // fetches of the nodes on it are done once per origin instead of once per ray.
-void sgb_bvh_start_on_path(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint path, inout SgbBvhWalk w) {
+// `mask`: bit k set when record k may be hit (bake-tile-masks drops the records a tile's rays
+// cannot meet); the others are skipped.
+void sgb_bvh_start_on_path(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint path, uvec2 mask, inout SgbBvhWalk w) {
   uvec4 head = texelFetch(bvh_origin_paths, int(path));
-  for (uint k = 0u; k < head.y; ++k) {
+  uvec2 m = mask & uvec2(head.y >= 32u ? ~0u : (1u << head.y) - 1u,
+                         head.y >= 64u ? ~0u : (head.y > 32u ? (1u << (head.y - 32u)) - 1u : 0u));
+  while ((m.x | m.y) != 0u) {
+    uint k = m.x != 0u ? uint(findLSB(m.x)) : 32u + uint(findLSB(m.y));
+    if (m.x != 0u)
+      m.x &= m.x - 1u;
+    else
+      m.y &= m.y - 1u;
     uvec4 other = texelFetch(bvh_origin_paths, int(head.x + k));
     float t_other;
     if (sgb_ray_child_box(q, grid, other, t_max, t_other)) {
@@ -321,7 +330,8 @@ void sgb_bvh_start_on_path(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint pat
 // then becomes the pending leaf, whose triangles are tested one per iteration alongside the node
 // steps. full_stack is a constant at every call, so the other variant's code is folded away.
 uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore_triangle, bool any_hit,
-                    bool descend_to_origin, int origin_path, const bool full_stack, out bool overflow) {
+                    bool descend_to_origin, int origin_path, uvec2 path_mask, const bool full_stack,
+                    out bool overflow) {
   SgbBvhWalk w;
   w.sp = 0;
   w.top = SGB_BVH_INVALID;
@@ -337,7 +347,7 @@ uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint igno
   SgbBvhGrid grid = sgb_bvh_grid(q);
   if (!full_stack && descend_to_origin) sgb_bvh_descend(q, grid, t_max, w);
 #ifdef SGB_BVH_ORIGIN_PATHS
-  if (!full_stack && origin_path >= 0) sgb_bvh_start_on_path(q, grid, t_max, uint(origin_path), w);
+  if (!full_stack && origin_path >= 0) sgb_bvh_start_on_path(q, grid, t_max, uint(origin_path), path_mask, w);
 #endif
   while (true) {
     // One triangle of the pending leaf.
@@ -377,11 +387,12 @@ uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint igno
 uint sgb_trace_ex(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore_triangle, bool any_hit,
                   bool descend_to_origin, int origin_path) {
   bool overflow;
-  uint hit_triangle = sgb_trace_loop(q, t_max, hit_uv, ignore_triangle, any_hit, descend_to_origin, origin_path, false, overflow);
+  uint hit_triangle =
+      sgb_trace_loop(q, t_max, hit_uv, ignore_triangle, any_hit, descend_to_origin, origin_path, uvec2(~0u), false, overflow);
   if (overflow) {
     vec2 uv;
     bool unused;
-    uint again = sgb_trace_loop(q, t_max, uv, ignore_triangle, any_hit, false, -1, true, unused);
+    uint again = sgb_trace_loop(q, t_max, uv, ignore_triangle, any_hit, false, -1, uvec2(0u), true, unused);
     if (again != SGB_BVH_INVALID) {
       hit_triangle = again;
       hit_uv = uv;

@@ -18,7 +18,24 @@
 #define SGB_BAKE_MAPS_RETRACE_HEADER_BYTES 16
 #define SGB_BAKE_MAPS_RETRACE_GROUPS 256   // groups of the retrace's grid-stride loop (at most)
 
+// bake-tile-masks (shaders/bake_tile_masks.comp): per (vertex row, tile) a uvec2, bit k set when
+// the tile's rays may hit the vertex's path record k (origin paths hold at most 63 records:
+// SGB_BVH_MAX_DEPTH). Work groups of 64 tiles of one row.
+#define SGB_BAKE_TILE_MASKS_GROUP 64
+#define SGB_BAKE_TILE_MASKS_BINDING_NODES 0     // uniform texel buffer (BVH nodes: the header's grid)
+#define SGB_BAKE_TILE_MASKS_BINDING_VERTICES 1  // uniform texel buffer (RGBA32F): SceneVertex texels
+#define SGB_BAKE_TILE_MASKS_BINDING_PATHS 2     // uniform texel buffer (RGBA32UI): the origins' paths
+#define SGB_BAKE_TILE_MASKS_BINDING_CONES 3     // uniform texel buffer (RGBA32F): BakeTileCone per tile
+#define SGB_BAKE_TILE_MASKS_BINDING_MASKS 4     // storage buffer of uvec2, written
+#define SGB_BAKE_MAPS_BINDING_MASKS 6           // bake-maps: the masks, read
+
 SGB_GPU_BEGIN
+// The cone holding every direction of a tile of the map, in the vertex frame: axis, and the cosine
+// of its half-angle (with a margin for rounding).
+struct BakeTileCone {
+  vec4 axis_cos;
+};
+
 struct BakeMapsParams {
   uint first_vertex;    // scene vertex of row 0
   uint vertex_count;    // rows in this dispatch

@@ -5,10 +5,14 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 #include "bake/cpu_bake.h"
 #include "bake/device_bake.h"
+#include "frame/device_scene.h"
 #include "gpu_test_support.h"
+#include "passes/copy_passes.h"
+#include "passes/persistent_buffer.h"
 #include "scene/bvh.h"
 #include "shared/hemisphere.h"
 
@@ -93,6 +97,96 @@ TEST_F(BakeMapsTest, BatchingDoesNotChangeTheMaps) {
   EXPECT_EQ(b.batches, 13u);
   EXPECT_EQ(whole, batched);
   EXPECT_TRUE(std::any_of(whole.begin(), whole.end(), [](float y) { return y > 0.0f; }));
+}
+
+// bake_tile_cones: every texel direction of a tile lies inside its cone, and the cones are not
+// much wider than the tiles (an 8 x 8 tile of a 128 x 128 map spans a few degrees).
+TEST(BakeTileCones, HoldEveryDirectionOfTheirTile) {
+  for (uint32_t r : {20u, 32u, 128u}) {
+    const std::vector<gpu::BakeTileCone> cones = bake::bake_tile_cones(r);
+    const uint32_t side = (r + 7) / 8;
+    ASSERT_EQ(cones.size(), size_t(side) * side);
+    double widest = 0.0;
+    for (uint32_t j = 0; j < r; ++j)
+      for (uint32_t i = 0; i < r; ++i) {
+        const gpu::BakeTileCone& c = cones[(j / 8) * side + i / 8];
+        const glm::vec3 d = gpu::sgb_hemisphere_direction(glm::vec2((float(i) + 0.5f) / float(r), (float(j) + 0.5f) / float(r)));
+        const double cos_d = glm::dot(glm::dvec3(d), glm::dvec3(c.axis_cos)) / glm::length(glm::dvec3(d));
+        EXPECT_GT(cos_d, double(c.axis_cos.w)) << "R " << r << ", texel " << i << ", " << j;
+        widest = std::max(widest, std::acos(double(c.axis_cos.w)));
+      }
+    EXPECT_LT(widest, (r == 128 ? 12.0 : 60.0) * 3.14159 / 180.0) << "R " << r;
+  }
+}
+
+// bake-tile-masks drops only path records that no ray of the tile can meet: for paper-scene
+// vertices, every record whose box (decoded as the shaders decode it) one of a tile's 64 rays
+// enters is in the tile's mask. (A dropped record that a ray needed would lose its hits; the maps
+// tests above would then fail too, but only where that record held the nearest surface.)
+TEST_F(BakeMapsTest, TileMasksKeepEveryRecordATilesRaysMeet) {
+  const Scene scene = load_gltf(test::scene_file("paper_scene.glb"));
+  const Bvh bvh = build_bvh(scene.positions, scene.triangles);
+  vk::Allocator allocator(*context);
+  vk::PipelineCache pipelines(*context);
+  graph::GraphExecutor executor(*context, allocator, pipelines);
+  Scene origins = scene;
+  origins.positions = bake::bake_origins(scene, bake::default_normal_offset(scene));
+  const DeviceScene device_scene(executor, origins, bvh);
+  const std::vector<gpu::BvhChild> path_texels = bvh_origin_path_texels(bvh, origins.positions);
+  const auto paths = passes::PersistentBuffer::upload(executor, "bake-origin-paths", path_texels.data(),
+                                                      path_texels.size() * sizeof(path_texels[0]), VK_FORMAT_R32G32B32A32_UINT);
+  const uint32_t r = 32, first = 1000, count = 64, side = r / 8, tiles = side * side;
+  const std::vector<gpu::BakeTileCone> cone_data = bake::bake_tile_cones(r);
+  const auto cones = passes::PersistentBuffer::upload(executor, "bake-tile-cones", cone_data.data(),
+                                                      cone_data.size() * sizeof(cone_data[0]), VK_FORMAT_R32G32B32A32_SFLOAT);
+  gpu::BakeMapsParams mp{};
+  mp.first_vertex = first;
+  mp.vertex_count = count;
+  mp.resolution = r;
+  mp.tiles_per_side = side;
+  mp.distance_scale = bake::default_distance_scale(scene);
+  graph::Graph g;
+  const passes::SceneBuffers buffers = device_scene.import(g);
+  const bake::BakeMapsTables tables{paths->import(g), paths->texel_view(), cones->import(g), cones->texel_view()};
+  const bake::BakeMapsOutput out = bake::add_bake_maps_pass(g, buffers, tables, mp);
+  const graph::BufferHandle back = passes::add_buffer_readback_pass(g, "readback-masks", out.tile_masks);
+  executor.execute(g);
+  std::vector<glm::uvec2> masks(size_t(count) * tiles);
+  std::memcpy(masks.data(), executor.mapped(g, back), masks.size() * sizeof(masks[0]));
+  uint64_t records = 0, kept = 0, needed = 0;
+  for (uint32_t row = 0; row < count; ++row) {
+    const uint32_t v = first + row;
+    const glm::dvec3 o(origins.positions[v]);
+    const glm::mat3 frame = gpu::sgb_vertex_frame(scene.normals[v]);
+    const gpu::BvhChild head = path_texels[v];
+    for (uint32_t tile = 0; tile < tiles; ++tile) {
+      const glm::uvec2 mask = masks[size_t(row) * tiles + tile];
+      for (uint32_t k = 0; k < head.lo_z_hi_x; ++k) {
+        glm::vec3 lo, hi;
+        bvh_child_bounds(bvh.header, path_texels[head.lo_xy + k], lo, hi);
+        bool met = false;
+        for (uint32_t j = (tile / side) * 8; j < (tile / side) * 8 + 8 && !met; ++j)
+          for (uint32_t i = (tile % side) * 8; i < (tile % side) * 8 + 8 && !met; ++i) {
+            const glm::dvec3 d(frame * gpu::sgb_hemisphere_direction(glm::vec2((i + 0.5f) / r, (j + 0.5f) / r)));
+            double enter = 0.0, leave = 1e300;
+            for (int a = 0; a < 3; ++a) {
+              const double t0 = (double(lo[a]) - o[a]) / d[a], t1 = (double(hi[a]) - o[a]) / d[a];
+              enter = std::max(enter, std::min(t0, t1));
+              leave = std::min(leave, std::max(t0, t1));
+            }
+            met = enter <= leave * (1.0 + 1e-9);
+          }
+        const bool bit = ((k < 32 ? mask.x >> k : mask.y >> (k - 32)) & 1u) != 0u;
+        ++records;
+        kept += bit;
+        needed += met;
+        EXPECT_TRUE(bit || !met) << "vertex " << v << ", tile " << tile << ", record " << k;
+      }
+    }
+  }
+  std::printf("bake-tile-masks: %.2f path records per tile, the masks keep %.2f, the rays meet %.2f\n",
+              double(records) / (count * tiles), double(kept) / (count * tiles), double(needed) / (count * tiles));
+  EXPECT_LT(kept, records) << "the masks drop records";
 }
 
 }  // namespace
