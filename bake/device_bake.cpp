@@ -200,7 +200,8 @@ DeviceMapBaker::Result DeviceMapBaker::bake(const MapBakeSettings& st, uint32_t 
     }
     const ExecutionReport report = executor_.execute(g);
     for (const PassTiming& t : report.passes) {
-      if (t.name == "bake-maps" || t.name == "bake-maps-retrace") result.gpu_ms += t.gpu_ms;
+      if (t.name == "bake-tile-masks" || t.name == "bake-maps" || t.name == "bake-maps-retrace") result.gpu_ms += t.gpu_ms;
+      if (t.name == "bake-maps-retrace") result.retrace_gpu_ms += t.gpu_ms;
       if (t.name == "bake-visibility") result.visibility_gpu_ms += t.gpu_ms;
     }
     std::memcpy(out.data() + uint64_t(done) * r * r, executor_.mapped(g, readback), params.vertex_count * row_bytes);

@@ -49,7 +49,8 @@ class DeviceMapBaker {
   ~DeviceMapBaker();
 
   struct Result {
-    double gpu_ms = 0.0;             // the bake-maps passes alone
+    double gpu_ms = 0.0;             // the passes that make the maps (add_bake_maps_pass)
+    double retrace_gpu_ms = 0.0;     // bake-maps-retrace, of gpu_ms
     double visibility_gpu_ms = 0.0;  // the bake-visibility passes
     uint64_t rays = 0;
     uint64_t retraced_rays = 0;  // rays whose stack outgrew the registers, traced again with the full stack

@@ -74,13 +74,14 @@ int main(int argc, char** argv) {
     baker.bake(st, firsts[0], chunk, std::span<float>(gpu_maps).subspan(0, chunk * texels));
     std::vector<double> device_gpu, device_wall, packets, singles;
     uint64_t retraced = 0;
+    double retrace_ms = 0.0;
     for (uint32_t rep = 0; rep < repeats; ++rep) {
       double gpu_ms = 0.0;
       device_wall.push_back(wall([&] {
         for (uint32_t c = 0; c < chunks; ++c) {
           const auto res = baker.bake(st, firsts[c], chunk, std::span<float>(gpu_maps).subspan(c * chunk * texels, chunk * texels));
           gpu_ms += res.gpu_ms;
-          if (rep == 0) retraced += res.retraced_rays;
+          if (rep == 0) retraced += res.retraced_rays, retrace_ms += res.retrace_gpu_ms;
         }
       }));
       device_gpu.push_back(gpu_ms);
@@ -117,8 +118,8 @@ int main(int argc, char** argv) {
     line("Embree rtcIntersect8 (CPU)", median(packets));
     line("Embree rtcIntersect1 (CPU)", median(singles));
     fmt::print("  device / best Embree: {:.2f}x the time\n", median(device_wall) / std::min(median(packets), median(singles)));
-    fmt::print("  rays retraced with the full stack (bake-maps-retrace): {} ({:.3f}%)\n", retraced,
-               100.0 * double(retraced) / double(rays));
+    fmt::print("  rays retraced with the full stack (bake-maps-retrace): {} ({:.3f}%) in {:.1f} ms (first repeat)\n",
+               retraced, 100.0 * double(retraced) / double(rays), retrace_ms);
     fmt::print("  agreement: {} hit/miss disagreements, {:.4f}% of hits within 1%\n", disagree,
                hits ? 100.0 * within / hits : 100.0);
     rusage usage{};
