@@ -53,7 +53,7 @@ class DeviceMapBaker {
     double retrace_gpu_ms = 0.0;     // bake-maps-retrace, of gpu_ms
     double visibility_gpu_ms = 0.0;  // the bake-visibility passes
     uint64_t rays = 0;
-    uint64_t retraced_rays = 0;  // rays whose stack outgrew the registers, traced again with the full stack
+    uint64_t retraced_rays = 0;  // rays whose stack outgrew the registers, traced again (bake_maps.comp)
     uint32_t batches = 0;
   };
   // Maps of vertices [first, first + count) into `out`, as bake_maps_embree. `max_batch_bytes`

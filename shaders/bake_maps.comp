@@ -5,11 +5,15 @@
 // texel gets s / (s + d), 0 for a miss.
 //
 // Two variants (constant kRetrace). The trace keeps the traversal stack in registers only
-// (lib/bvh.glsl); a ray that needs a deeper stack (0.15% of the paper scene's) stops, stores
-// -t_max so far in its texel and appends the texel to the retrace list. The retrace walks that
-// list and traces those rays again from the root with the full stack, starting from that t_max.
-// Traced inline instead, as sgb_trace_ex does, the full-stack loop would run one masked iteration
-// for every row of 8 rays (lavapipe runs a loop's body at least once): 5% of the bake's time.
+// (lib/bvh.glsl), 9 entries. A ray whose origin path has more siblings in its way than that lets
+// the shallowest fall off (SGB_BVH_PATH_DROP_OLDEST: 0.8% of the paper scene's rays), finishes the
+// rest, stores -t_max so far in its texel and appends the texel to the retrace list, flagged
+// kDroppedSiblings; a ray that overflows in the traversal proper (0.3%) stops there and is listed
+// unflagged. The retrace walks the list: a flagged ray traces just its dropped siblings from its
+// t_max, which culls most of them, with the register stack; the others, and any that overflow
+// again, are traced from the root with the full stack (shared memory). Traced inline in the trace,
+// as sgb_trace_ex does, the full-stack loop would run one masked iteration for every row of 8 rays
+// (lavapipe runs a loop's body at least once): 5% of the bake's time.
 #extension GL_GOOGLE_include_directive : require
 
 #include "shared/bake_maps.h"
@@ -33,6 +37,8 @@ layout(std430, binding = SGB_BAKE_MAPS_BINDING_RETRACE) buffer Retrace {
 };
 layout(std430, binding = SGB_BAKE_MAPS_BINDING_MASKS) readonly buffer Masks { uvec2 tile_masks[]; };  // bake-tile-masks
 layout(push_constant, std430) uniform Params { BakeMapsParams params; };
+
+const uint kDroppedSiblings = 0x80000000u;  // retrace list entry: texel | this flag
 
 #define SGB_BVH_GROUP_SIZE SGB_BAKE_MAPS_GROUP
 #define SGB_BVH_ORIGIN_PATHS
@@ -62,15 +68,18 @@ void trace() {
   bool overflow;
   // All of a group's rays start at one vertex: its path down the tree was computed once.
   uvec2 mask = tile_masks[row * params.tiles_per_side * params.tiles_per_side + tile];
-  uint tri = sgb_trace_loop(q, t, uv, SGB_BVH_INVALID, false, false, vertex, mask, false, overflow);
+  bool dropped;
+  // The hit is told by t (still infinite for a miss): the triangle id is not kept, one register
+  // fewer in the traversal loop.
+  sgb_trace_loop(q, t, uv, SGB_BVH_INVALID, false, false, vertex, mask, SGB_BVH_PATH_DROP_OLDEST, false, overflow, dropped);
   if (!inside) return;
   uint texel = row * params.resolution * params.resolution + j * params.resolution + i;
-  if (overflow) {
-    retrace_texels[atomicAdd(retrace_count, 1u)] = texel;
+  if (overflow || dropped) {
+    retrace_texels[atomicAdd(retrace_count, 1u)] = texel | (overflow ? 0u : kDroppedSiblings);
     maps[texel] = -t;  // t_max so far (> 0, or infinite): the retrace starts from it
     return;
   }
-  maps[texel] = tri == SGB_BVH_INVALID ? 0.0 : sgb_encode_distance(t, params.distance_scale);
+  maps[texel] = isinf(t) ? 0.0 : sgb_encode_distance(t, params.distance_scale);
 }
 
 void retrace() {
@@ -78,13 +87,25 @@ void retrace() {
   uint count = retrace_count;
   uint stride = gl_NumWorkGroups.x * SGB_BAKE_MAPS_GROUP;
   for (uint k = gl_WorkGroupID.x * SGB_BAKE_MAPS_GROUP + gl_LocalInvocationIndex; k < count; k += stride) {
-    uint texel = retrace_texels[k];
+    uint entry = retrace_texels[k];
+    uint texel = entry & ~kDroppedSiblings;
     uint row = texel / texels, ij = texel % texels;
-    SgbRayQuery q = texel_ray(int(params.first_vertex + row), ij % params.resolution, ij / params.resolution);
+    uint i = ij % params.resolution, j = ij / params.resolution;
+    int vertex = int(params.first_vertex + row);
+    SgbRayQuery q = texel_ray(vertex, i, j);
     float t = -maps[texel];
     vec2 uv;
-    bool unused;
-    sgb_trace_loop(q, t, uv, SGB_BVH_INVALID, false, false, -1, uvec2(0u), true, unused);
+    bool overflow = true, unused;
+    if ((entry & kDroppedSiblings) != 0u) {
+      // The siblings the trace dropped, found again the way it met them (from an infinite t_max).
+      uint tile = (j / SGB_BAKE_MAPS_TILE) * params.tiles_per_side + i / SGB_BAKE_MAPS_TILE;
+      uvec2 mask = tile_masks[row * params.tiles_per_side * params.tiles_per_side + tile];
+      uvec2 dropped = sgb_bvh_dropped_records(q, sgb_bvh_grid(q), 1.0 / 0.0, uint(vertex), mask);
+      sgb_trace_loop(q, t, uv, SGB_BVH_INVALID, false, false, vertex, dropped, SGB_BVH_PATH_SIBLINGS_ONLY, false,
+                     overflow, unused);
+      if (overflow) t = -maps[texel];  // start over from the root with what the trace found
+    }
+    if (overflow) sgb_trace_loop(q, t, uv, SGB_BVH_INVALID, false, false, -1, uvec2(0u), 0u, true, unused, unused);
     maps[texel] = isinf(t) ? 0.0 : sgb_encode_distance(t, params.distance_scale);
   }
 }

@@ -118,7 +118,7 @@ int main(int argc, char** argv) {
     line("Embree rtcIntersect8 (CPU)", median(packets));
     line("Embree rtcIntersect1 (CPU)", median(singles));
     fmt::print("  device / best Embree: {:.2f}x the time\n", median(device_wall) / std::min(median(packets), median(singles)));
-    fmt::print("  rays retraced with the full stack (bake-maps-retrace): {} ({:.3f}%) in {:.1f} ms (first repeat)\n",
+    fmt::print("  rays retraced after a register-stack overflow (bake-maps-retrace): {} ({:.3f}%) in {:.1f} ms (first repeat)\n",
                retraced, 100.0 * double(retraced) / double(rays), retrace_ms);
     fmt::print("  agreement: {} hit/miss disagreements, {:.4f}% of hits within 1%\n", disagree,
                hits ? 100.0 * within / hits : 100.0);

@@ -169,6 +169,7 @@ struct SgbBvhWalk {
   uint cur;              // a child ref (inner node or leaf) to visit next, SGB_BVH_INVALID when none
   uint leaf_first, leaf_end;  // the pending leaf's triangles still to test
   bool overflow;
+  bool dropped;  // sgb_bvh_start_on_path let siblings fall off the bottom of a full register stack
 };
 
 // Register entry k (0: top), k a constant.
@@ -295,8 +296,14 @@ void sgb_bvh_descend(SgbRayQuery q, SgbBvhGrid grid, float t_max, inout SgbBvhWa
 // descent does; the path itself depends on the origin only, so the containment tests and the
 // fetches of the nodes on it are done once per origin instead of once per ray.
 // `mask`: bit k set when record k may be hit (bake-tile-masks drops the records a tile's rays
-// cannot meet); the others are skipped.
-void sgb_bvh_start_on_path(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint path, uvec2 mask, inout SgbBvhWalk w) {
+// cannot meet); the others are skipped. `mode` (SGB_BVH_PATH_*): with DROP_OLDEST, a push onto a
+// full register stack lets its bottom entry fall off (the shallowest sibling so far, which would be
+// visited last) and sets `dropped`, instead of `overflow`: the rest of the traversal is unchanged
+// and the caller traces the dropped siblings later (sgb_bvh_dropped_records names them). With
+// SIBLINGS_ONLY the deepest node is not visited (it was, by that earlier traversal).
+#define SGB_BVH_PATH_DROP_OLDEST 1u
+#define SGB_BVH_PATH_SIBLINGS_ONLY 2u
+void sgb_bvh_start_on_path(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint path, uvec2 mask, uint mode, inout SgbBvhWalk w) {
   uvec4 head = texelFetch(bvh_origin_paths, int(path));
   uvec2 m = mask & uvec2(head.y >= 32u ? ~0u : (1u << head.y) - 1u,
                          head.y >= 64u ? ~0u : (head.y > 32u ? (1u << (head.y - 32u)) - 1u : 0u));
@@ -310,8 +317,11 @@ void sgb_bvh_start_on_path(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint pat
     float t_other;
     if (sgb_ray_child_box(q, grid, other, t_max, t_other)) {
       if (sgb_bvh_registers_full(w)) {
-        w.overflow = true;
-        break;
+        if ((mode & SGB_BVH_PATH_DROP_OLDEST) == 0u) {
+          w.overflow = true;
+          break;
+        }
+        w.dropped = true;
       }
       // Written out as in sgb_bvh_descend.
       w.below1 = uvec4(w.below0.w, w.below1.xyz);
@@ -319,7 +329,43 @@ void sgb_bvh_start_on_path(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint pat
       w.top = other.w;
     }
   }
-  w.cur = head.z;
+  w.cur = (mode & SGB_BVH_PATH_SIBLINGS_ONLY) != 0u ? SGB_BVH_INVALID : head.z;
+}
+
+// The records that sgb_bvh_start_on_path with DROP_OLDEST let fall off for this ray (it must be
+// called with the same mask and the t_max it started from): of the records whose box the ray
+// hits, all but the last SGB_BVH_STACK_REGISTERS.
+uvec2 sgb_bvh_dropped_records(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint path, uvec2 mask) {
+  uvec4 head = texelFetch(bvh_origin_paths, int(path));
+  uvec2 m = mask & uvec2(head.y >= 32u ? ~0u : (1u << head.y) - 1u,
+                         head.y >= 64u ? ~0u : (head.y > 32u ? (1u << (head.y - 32u)) - 1u : 0u));
+  uvec2 hits = uvec2(0u);
+  while ((m.x | m.y) != 0u) {
+    uint k = m.x != 0u ? uint(findLSB(m.x)) : 32u + uint(findLSB(m.y));
+    if (m.x != 0u)
+      m.x &= m.x - 1u;
+    else
+      m.y &= m.y - 1u;
+    float t_other;
+    if (sgb_ray_child_box(q, grid, texelFetch(bvh_origin_paths, int(head.x + k)), t_max, t_other)) {
+      if (k < 32u)
+        hits.x |= 1u << k;
+      else
+        hits.y |= 1u << (k - 32u);
+    }
+  }
+  int drop = bitCount(hits.x) + bitCount(hits.y) - SGB_BVH_STACK_REGISTERS;
+  uvec2 dropped = uvec2(0u);
+  for (; drop > 0; --drop) {  // the lowest set bits: the first pushed
+    if (hits.x != 0u) {
+      dropped.x |= hits.x & (~hits.x + 1u);
+      hits.x &= hits.x - 1u;
+    } else {
+      dropped.y |= hits.y & (~hits.y + 1u);
+      hits.y &= hits.y - 1u;
+    }
+  }
+  return dropped;
 }
 #endif
 
@@ -330,8 +376,8 @@ void sgb_bvh_start_on_path(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint pat
 // then becomes the pending leaf, whose triangles are tested one per iteration alongside the node
 // steps. full_stack is a constant at every call, so the other variant's code is folded away.
 uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore_triangle, bool any_hit,
-                    bool descend_to_origin, int origin_path, uvec2 path_mask, const bool full_stack,
-                    out bool overflow) {
+                    bool descend_to_origin, int origin_path, uvec2 path_mask, uint path_mode, const bool full_stack,
+                    out bool overflow, out bool dropped) {
   SgbBvhWalk w;
   w.sp = 0;
   w.top = SGB_BVH_INVALID;
@@ -342,12 +388,13 @@ uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint igno
   w.leaf_first = 0u;
   w.leaf_end = 0u;
   w.overflow = false;
+  w.dropped = false;
   uint hit_triangle = SGB_BVH_INVALID;
   hit_uv = vec2(0.0);
   SgbBvhGrid grid = sgb_bvh_grid(q);
   if (!full_stack && descend_to_origin) sgb_bvh_descend(q, grid, t_max, w);
 #ifdef SGB_BVH_ORIGIN_PATHS
-  if (!full_stack && origin_path >= 0) sgb_bvh_start_on_path(q, grid, t_max, uint(origin_path), path_mask, w);
+  if (!full_stack && origin_path >= 0) sgb_bvh_start_on_path(q, grid, t_max, uint(origin_path), path_mask, path_mode, w);
 #endif
   while (true) {
     // One triangle of the pending leaf.
@@ -371,6 +418,7 @@ uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint igno
     if (w.cur == SGB_BVH_INVALID && sgb_bvh_stack_empty(w, full_stack) && w.leaf_first >= w.leaf_end) break;
   }
   overflow = w.overflow;
+  dropped = w.dropped;
   return hit_triangle;
 }
 
@@ -386,13 +434,13 @@ uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint igno
 // iteration.
 uint sgb_trace_ex(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore_triangle, bool any_hit,
                   bool descend_to_origin, int origin_path) {
-  bool overflow;
-  uint hit_triangle =
-      sgb_trace_loop(q, t_max, hit_uv, ignore_triangle, any_hit, descend_to_origin, origin_path, uvec2(~0u), false, overflow);
+  bool overflow, unused_dropped;
+  uint hit_triangle = sgb_trace_loop(q, t_max, hit_uv, ignore_triangle, any_hit, descend_to_origin, origin_path, uvec2(~0u),
+                                     0u, false, overflow, unused_dropped);
   if (overflow) {
     vec2 uv;
-    bool unused;
-    uint again = sgb_trace_loop(q, t_max, uv, ignore_triangle, any_hit, false, -1, uvec2(0u), true, unused);
+    bool unused, unused_dropped;
+    uint again = sgb_trace_loop(q, t_max, uv, ignore_triangle, any_hit, false, -1, uvec2(0u), 0u, true, unused, unused_dropped);
     if (again != SGB_BVH_INVALID) {
       hit_triangle = again;
       hit_uv = uv;

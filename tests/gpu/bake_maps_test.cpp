@@ -71,10 +71,12 @@ TEST_F(BakeMapsTest, MatchesTheEmbreeBakeOnThePaperScene) {
               "%.4f%% within 1%%, worst %.3g\n",
               gpu_maps.size(), misses, miss_disagree, median, 100.0 * within, rel.back());
   EXPECT_GT(misses, gpu_maps.size() / 10) << "the sky is visible from most vertices";
-  // Rays whose traversal stack outgrew the registers were traced again (bake-maps-retrace); they
-  // are part of the comparison above, and none may keep the trace's marker (a negative value).
-  std::printf("bake-maps: %llu of %zu rays retraced with the full stack\n", (unsigned long long)retraced, gpu_maps.size());
-  EXPECT_GT(retraced, gpu_maps.size() / 1000) << "the paper scene has rays that need the full stack";
+  // Rays whose traversal stack outgrew the registers were traced again (bake-maps-retrace: the
+  // siblings they dropped, or all of it with the full stack); they are part of the comparison
+  // above (with the dropped siblings left out, 54 hit/miss disagreements), and none may keep the
+  // trace's marker (a negative value).
+  std::printf("bake-maps: %llu of %zu rays retraced\n", (unsigned long long)retraced, gpu_maps.size());
+  EXPECT_GT(retraced, gpu_maps.size() / 1000) << "the paper scene has rays that outgrow the register stack";
   EXPECT_TRUE(std::none_of(gpu_maps.begin(), gpu_maps.end(), [](float y) { return y < 0.0f; }));
   EXPECT_LE(median, 1e-4);
   EXPECT_GE(within, 0.999);
