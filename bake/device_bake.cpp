@@ -38,6 +38,21 @@ std::vector<gpu::BakeTileCone> bake_tile_cones(uint32_t r) {
   return cones;
 }
 
+BakeMapsTableBuffers::BakeMapsTableBuffers(GraphExecutor& executor, const Bvh& bvh, std::span<const glm::vec3> origins,
+                                           uint32_t resolution)
+    : resolution_(resolution) {
+  const std::vector<gpu::BvhChild> paths = bvh_origin_path_texels(bvh, origins);
+  paths_ = passes::PersistentBuffer::upload(executor, "bake-origin-paths", paths.data(), paths.size() * sizeof(paths[0]),
+                                            VK_FORMAT_R32G32B32A32_UINT);
+  const std::vector<gpu::BakeTileCone> cones = bake_tile_cones(resolution);
+  cones_ = passes::PersistentBuffer::upload(executor, "bake-tile-cones", cones.data(), cones.size() * sizeof(cones[0]),
+                                            VK_FORMAT_R32G32B32A32_SFLOAT);
+}
+
+BakeMapsTables BakeMapsTableBuffers::import(Graph& graph) const {
+  return {paths_->import(graph), paths_->texel_view(), cones_->import(graph), cones_->texel_view()};
+}
+
 BakeMapsOutput add_bake_maps_pass(Graph& g, const passes::SceneBuffers& scene, const BakeMapsTables& tables,
                                   const gpu::BakeMapsParams& params) {
   const passes::BvhBuffers& bvh = scene.bvh;
@@ -170,25 +185,17 @@ DeviceMapBaker::Result DeviceMapBaker::bake(const MapBakeSettings& st, uint32_t 
     Scene moved = scene_;
     moved.positions = bake_origins(scene_, offset);
     origins_scene_ = std::make_unique<DeviceScene>(executor_, moved, bvh_);
-    const std::vector<gpu::BvhChild> paths = bvh_origin_path_texels(bvh_, moved.positions);
-    origin_paths_ = passes::PersistentBuffer::upload(executor_, "bake-origin-paths", paths.data(),
-                                                     paths.size() * sizeof(paths[0]), VK_FORMAT_R32G32B32A32_UINT);
+    origins_ = std::move(moved.positions);
+    tables_.reset();
     origins_offset_ = offset;
   }
-  if (!tile_cones_ || tile_cones_resolution_ != r) {
-    const std::vector<gpu::BakeTileCone> cones = bake_tile_cones(r);
-    tile_cones_ = passes::PersistentBuffer::upload(executor_, "bake-tile-cones", cones.data(), cones.size() * sizeof(cones[0]),
-                                                   VK_FORMAT_R32G32B32A32_SFLOAT);
-    tile_cones_resolution_ = r;
-  }
+  if (!tables_ || tables_->resolution() != r) tables_ = std::make_unique<BakeMapsTableBuffers>(executor_, bvh_, origins_, r);
   for (uint32_t done = 0; done < count; done += batch) {
     params.first_vertex = first + done;
     params.vertex_count = std::min(batch, count - done);
     Graph g;
     const passes::SceneBuffers buffers = origins_scene_->import(g);
-    const BakeMapsTables tables{origin_paths_->import(g), origin_paths_->texel_view(), tile_cones_->import(g),
-                                tile_cones_->texel_view()};
-    const BakeMapsOutput baked = add_bake_maps_pass(g, buffers, tables, params);
+    const BakeMapsOutput baked = add_bake_maps_pass(g, buffers, tables_->import(g), params);
     const BufferHandle maps = baked.maps;
     BufferHandle readback = passes::add_buffer_readback_pass(g, "readback-maps", maps);
     BufferHandle retrace_readback = passes::add_buffer_readback_pass(g, "readback-retrace-count", baked.retrace_list, 4);

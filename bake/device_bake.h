@@ -26,6 +26,19 @@ struct BakeMapsTables {
   VkBufferView cone_texels = VK_NULL_HANDLE;  // RGBA32F
 };
 
+// Those tables for one BVH, its bake origins and a map resolution, uploaded once.
+class BakeMapsTableBuffers {
+ public:
+  BakeMapsTableBuffers(graph::GraphExecutor& executor, const Bvh& bvh, std::span<const glm::vec3> origins,
+                       uint32_t resolution);
+  BakeMapsTables import(graph::Graph& graph) const;
+  uint32_t resolution() const { return resolution_; }
+
+ private:
+  std::unique_ptr<passes::PersistentBuffer> paths_, cones_;
+  uint32_t resolution_;
+};
+
 // For an R x R map, one cone per 8 x 8 tile (row-major, as bake-maps numbers its groups) in the
 // vertex frame: the axis through the tile's texel directions and the cosine of the largest angle
 // between it and any of them, widened by 1e-3 rad for rounding.
@@ -77,9 +90,8 @@ class DeviceMapBaker {
   // The scene with every position replaced by its bake origin (bake_origins) for the offset
   // origins_offset_: the shader's vertex buffer, built at the first bake with that offset.
   std::unique_ptr<DeviceScene> origins_scene_;
-  std::unique_ptr<passes::PersistentBuffer> origin_paths_;  // bvh_origin_path_texels of those origins
-  std::unique_ptr<passes::PersistentBuffer> tile_cones_;    // bake_tile_cones(tile_cones_resolution_)
-  uint32_t tile_cones_resolution_ = 0;
+  std::vector<glm::vec3> origins_;                // those positions
+  std::unique_ptr<BakeMapsTableBuffers> tables_;  // for those origins and the last resolution
   float origins_offset_ = -1.0f;
 };
 

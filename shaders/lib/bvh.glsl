@@ -301,18 +301,27 @@ void sgb_bvh_descend(SgbRayQuery q, SgbBvhGrid grid, float t_max, inout SgbBvhWa
 // visited last) and sets `dropped`, instead of `overflow`: the rest of the traversal is unchanged
 // and the caller traces the dropped siblings later (sgb_bvh_dropped_records names them). With
 // SIBLINGS_ONLY the deepest node is not visited (it was, by that earlier traversal).
+// Record masks: record k is bit k % 32 of component k / 32.
+uvec2 sgb_bvh_path_records(uvec4 head, uvec2 mask) {  // the bits of `mask` that name records of the path
+  return mask & uvec2(head.y >= 32u ? ~0u : (1u << head.y) - 1u,
+                      head.y >= 64u ? ~0u : (head.y > 32u ? (1u << (head.y - 32u)) - 1u : 0u));
+}
+uint sgb_bvh_take_lowest_record(inout uvec2 m) {  // clears and returns the lowest set bit (m != 0)
+  uint k = m.x != 0u ? uint(findLSB(m.x)) : 32u + uint(findLSB(m.y));
+  if (m.x != 0u)
+    m.x &= m.x - 1u;
+  else
+    m.y &= m.y - 1u;
+  return k;
+}
+
 #define SGB_BVH_PATH_DROP_OLDEST 1u
 #define SGB_BVH_PATH_SIBLINGS_ONLY 2u
 void sgb_bvh_start_on_path(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint path, uvec2 mask, uint mode, inout SgbBvhWalk w) {
   uvec4 head = texelFetch(bvh_origin_paths, int(path));
-  uvec2 m = mask & uvec2(head.y >= 32u ? ~0u : (1u << head.y) - 1u,
-                         head.y >= 64u ? ~0u : (head.y > 32u ? (1u << (head.y - 32u)) - 1u : 0u));
+  uvec2 m = sgb_bvh_path_records(head, mask);
   while ((m.x | m.y) != 0u) {
-    uint k = m.x != 0u ? uint(findLSB(m.x)) : 32u + uint(findLSB(m.y));
-    if (m.x != 0u)
-      m.x &= m.x - 1u;
-    else
-      m.y &= m.y - 1u;
+    uint k = sgb_bvh_take_lowest_record(m);
     uvec4 other = texelFetch(bvh_origin_paths, int(head.x + k));
     float t_other;
     if (sgb_ray_child_box(q, grid, other, t_max, t_other)) {
@@ -337,15 +346,10 @@ void sgb_bvh_start_on_path(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint pat
 // hits, all but the last SGB_BVH_STACK_REGISTERS.
 uvec2 sgb_bvh_dropped_records(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint path, uvec2 mask) {
   uvec4 head = texelFetch(bvh_origin_paths, int(path));
-  uvec2 m = mask & uvec2(head.y >= 32u ? ~0u : (1u << head.y) - 1u,
-                         head.y >= 64u ? ~0u : (head.y > 32u ? (1u << (head.y - 32u)) - 1u : 0u));
+  uvec2 m = sgb_bvh_path_records(head, mask);
   uvec2 hits = uvec2(0u);
   while ((m.x | m.y) != 0u) {
-    uint k = m.x != 0u ? uint(findLSB(m.x)) : 32u + uint(findLSB(m.y));
-    if (m.x != 0u)
-      m.x &= m.x - 1u;
-    else
-      m.y &= m.y - 1u;
+    uint k = sgb_bvh_take_lowest_record(m);
     float t_other;
     if (sgb_ray_child_box(q, grid, texelFetch(bvh_origin_paths, int(head.x + k)), t_max, t_other)) {
       if (k < 32u)
@@ -357,13 +361,11 @@ uvec2 sgb_bvh_dropped_records(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint 
   int drop = bitCount(hits.x) + bitCount(hits.y) - SGB_BVH_STACK_REGISTERS;
   uvec2 dropped = uvec2(0u);
   for (; drop > 0; --drop) {  // the lowest set bits: the first pushed
-    if (hits.x != 0u) {
-      dropped.x |= hits.x & (~hits.x + 1u);
-      hits.x &= hits.x - 1u;
-    } else {
-      dropped.y |= hits.y & (~hits.y + 1u);
-      hits.y &= hits.y - 1u;
-    }
+    uint k = sgb_bvh_take_lowest_record(hits);
+    if (k < 32u)
+      dropped.x |= 1u << k;
+    else
+      dropped.y |= 1u << (k - 32u);
   }
   return dropped;
 }

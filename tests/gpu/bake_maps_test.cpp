@@ -12,7 +12,6 @@
 #include "frame/device_scene.h"
 #include "gpu_test_support.h"
 #include "passes/copy_passes.h"
-#include "passes/persistent_buffer.h"
 #include "scene/bvh.h"
 #include "shared/hemisphere.h"
 
@@ -134,13 +133,9 @@ TEST_F(BakeMapsTest, TileMasksKeepEveryRecordATilesRaysMeet) {
   Scene origins = scene;
   origins.positions = bake::bake_origins(scene, bake::default_normal_offset(scene));
   const DeviceScene device_scene(executor, origins, bvh);
-  const std::vector<gpu::BvhChild> path_texels = bvh_origin_path_texels(bvh, origins.positions);
-  const auto paths = passes::PersistentBuffer::upload(executor, "bake-origin-paths", path_texels.data(),
-                                                      path_texels.size() * sizeof(path_texels[0]), VK_FORMAT_R32G32B32A32_UINT);
   const uint32_t r = 32, first = 1000, count = 64, side = r / 8, tiles = side * side;
-  const std::vector<gpu::BakeTileCone> cone_data = bake::bake_tile_cones(r);
-  const auto cones = passes::PersistentBuffer::upload(executor, "bake-tile-cones", cone_data.data(),
-                                                      cone_data.size() * sizeof(cone_data[0]), VK_FORMAT_R32G32B32A32_SFLOAT);
+  const bake::BakeMapsTableBuffers table_buffers(executor, bvh, origins.positions, r);
+  const std::vector<gpu::BvhChild> path_texels = bvh_origin_path_texels(bvh, origins.positions);  // what it uploaded
   gpu::BakeMapsParams mp{};
   mp.first_vertex = first;
   mp.vertex_count = count;
@@ -149,8 +144,7 @@ TEST_F(BakeMapsTest, TileMasksKeepEveryRecordATilesRaysMeet) {
   mp.distance_scale = bake::default_distance_scale(scene);
   graph::Graph g;
   const passes::SceneBuffers buffers = device_scene.import(g);
-  const bake::BakeMapsTables tables{paths->import(g), paths->texel_view(), cones->import(g), cones->texel_view()};
-  const bake::BakeMapsOutput out = bake::add_bake_maps_pass(g, buffers, tables, mp);
+  const bake::BakeMapsOutput out = bake::add_bake_maps_pass(g, buffers, table_buffers.import(g), mp);
   const graph::BufferHandle back = passes::add_buffer_readback_pass(g, "readback-masks", out.tile_masks);
   executor.execute(g);
   std::vector<glm::uvec2> masks(size_t(count) * tiles);

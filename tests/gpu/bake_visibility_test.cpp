@@ -101,13 +101,8 @@ TEST_F(BakeVisibilityTest, ChainedAfterBakeMapsMatchesTheHostOnTheBunny) {
   Scene origins = scene;  // the bake-maps kernel reads its ray origins from the vertex buffer
   origins.positions = bake::bake_origins(scene, bake::default_normal_offset(scene));
   const DeviceScene device_scene(executor, origins, bvh);
-  const std::vector<gpu::BvhChild> path_texels = bvh_origin_path_texels(bvh, origins.positions);
-  const auto paths = passes::PersistentBuffer::upload(executor, "bake-origin-paths", path_texels.data(),
-                                                      path_texels.size() * sizeof(path_texels[0]), VK_FORMAT_R32G32B32A32_UINT);
   const uint32_t r = 128, first = 300, count = 40;
-  const std::vector<gpu::BakeTileCone> cone_data = bake::bake_tile_cones(r);
-  const auto cones = passes::PersistentBuffer::upload(executor, "bake-tile-cones", cone_data.data(),
-                                                      cone_data.size() * sizeof(cone_data[0]), VK_FORMAT_R32G32B32A32_SFLOAT);
+  const bake::BakeMapsTableBuffers table_buffers(executor, bvh, origins.positions, r);
   gpu::BakeMapsParams mp{};
   mp.first_vertex = first;
   mp.vertex_count = count;
@@ -119,8 +114,7 @@ TEST_F(BakeVisibilityTest, ChainedAfterBakeMapsMatchesTheHostOnTheBunny) {
   for (uint32_t rv : {32u, 64u}) {
     graph::Graph g;
     const passes::SceneBuffers buffers = device_scene.import(g);
-    const bake::BakeMapsTables tables{paths->import(g), paths->texel_view(), cones->import(g), cones->texel_view()};
-    const graph::BufferHandle maps = bake::add_bake_maps_pass(g, buffers, tables, mp).maps;
+    const graph::BufferHandle maps = bake::add_bake_maps_pass(g, buffers, table_buffers.import(g), mp).maps;
     const graph::BufferHandle ssdf = bake::add_bake_visibility_pass(g, maps, bake::bake_visibility_params(count, r, rv));
     const graph::BufferHandle maps_back = passes::add_buffer_readback_pass(g, "readback-maps", maps);
     const graph::BufferHandle ssdf_back = passes::add_buffer_readback_pass(g, "readback-ssdf", ssdf);
