@@ -172,8 +172,8 @@ DeviceMapBaker::Result DeviceMapBaker::bake(const MapBakeSettings& st, uint32_t 
   // Rows per batch: the byte budget (the maps and the retrace list, 4 bytes per texel each), the
   // storage-buffer range, and 65535 groups in y.
   const uint64_t range = context_.properties().limits.maxStorageBufferRange - SGB_BAKE_MAPS_RETRACE_HEADER_BYTES;
-  const uint32_t batch = uint32_t(std::max<uint64_t>(
-      1, std::min<uint64_t>({max_batch_bytes / (2 * row_bytes), range / row_bytes, 65535u, uint64_t(count)})));
+  const uint32_t batch =
+      uint32_t(std::min<uint64_t>({max_batch_bytes / (2 * row_bytes), range / row_bytes, 65535u, uint64_t(count)}));
   Result result;
   gpu::BakeMapsParams params{};
   params.resolution = r;

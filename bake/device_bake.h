@@ -9,8 +9,8 @@
 
 #include "bake/cpu_bake.h"
 #include "frame/device_scene.h"
-#include "passes/persistent_buffer.h"
 #include "graph/graph_executor.h"
+#include "passes/persistent_buffer.h"
 #include "scene/bvh.h"
 #include "shared/bake_maps.h"
 

@@ -52,34 +52,38 @@ SgbRayQuery texel_ray(int vertex, uint i, uint j) {
   return sgb_make_ray_query(origin, d, 0.0);
 }
 
+// The path records that texel (i, j)'s tile may meet (bake-tile-masks).
+uvec2 tile_mask(uint row, uint i, uint j) {
+  uint tile = (j / SGB_BAKE_MAPS_TILE) * params.tiles_per_side + i / SGB_BAKE_MAPS_TILE;
+  return tile_masks[row * params.tiles_per_side * params.tiles_per_side + tile];
+}
+
+// The map's value for a finished trace: t is still infinite for a miss.
+float map_value(float t) { return isinf(t) ? 0.0 : sgb_encode_distance(t, params.distance_scale); }
+
 void trace() {
   uint row = gl_WorkGroupID.y;
   if (row >= params.vertex_count) return;
   uint tile = gl_WorkGroupID.x;
   uint i = (tile % params.tiles_per_side) * SGB_BAKE_MAPS_TILE + gl_LocalInvocationID.x;
   uint j = (tile / params.tiles_per_side) * SGB_BAKE_MAPS_TILE + gl_LocalInvocationID.y;
-  // Every invocation reaches the traversal (its shared stack is per invocation); out-of-map
-  // texels trace a zero-length ray and write nothing.
-  bool inside = i < params.resolution && j < params.resolution;
+  if (i >= params.resolution || j >= params.resolution) return;  // out of the map (R not a multiple of 8)
   int vertex = int(params.first_vertex + row);
   SgbRayQuery q = texel_ray(vertex, i, j);
-  float t = inside ? 1.0 / 0.0 : 0.0;
+  float t = 1.0 / 0.0;
   vec2 uv;
-  bool overflow;
-  // All of a group's rays start at one vertex: its path down the tree was computed once.
-  uvec2 mask = tile_masks[row * params.tiles_per_side * params.tiles_per_side + tile];
-  bool dropped;
-  // The hit is told by t (still infinite for a miss): the triangle id is not kept, one register
-  // fewer in the traversal loop.
-  sgb_trace_loop(q, t, uv, SGB_BVH_INVALID, false, false, vertex, mask, SGB_BVH_PATH_DROP_OLDEST, false, overflow, dropped);
-  if (!inside) return;
+  bool overflow, dropped;
+  // All of a group's rays start at one vertex: its path down the tree was computed once. The hit
+  // is told by t, not by the triangle id: one register fewer in the traversal loop.
+  sgb_trace_loop(q, t, uv, SGB_BVH_INVALID, false, false, vertex, tile_mask(row, i, j), SGB_BVH_PATH_DROP_OLDEST, false,
+                 overflow, dropped);
   uint texel = row * params.resolution * params.resolution + j * params.resolution + i;
   if (overflow || dropped) {
     retrace_texels[atomicAdd(retrace_count, 1u)] = texel | (overflow ? 0u : kDroppedSiblings);
     maps[texel] = -t;  // t_max so far (> 0, or infinite): the retrace starts from it
     return;
   }
-  maps[texel] = isinf(t) ? 0.0 : sgb_encode_distance(t, params.distance_scale);
+  maps[texel] = map_value(t);
 }
 
 void retrace() {
@@ -98,15 +102,13 @@ void retrace() {
     bool overflow = true, unused;
     if ((entry & kDroppedSiblings) != 0u) {
       // The siblings the trace dropped, found again the way it met them (from an infinite t_max).
-      uint tile = (j / SGB_BAKE_MAPS_TILE) * params.tiles_per_side + i / SGB_BAKE_MAPS_TILE;
-      uvec2 mask = tile_masks[row * params.tiles_per_side * params.tiles_per_side + tile];
-      uvec2 dropped = sgb_bvh_dropped_records(q, sgb_bvh_grid(q), 1.0 / 0.0, uint(vertex), mask);
+      uvec2 dropped = sgb_bvh_dropped_records(q, sgb_bvh_grid(q), 1.0 / 0.0, uint(vertex), tile_mask(row, i, j));
       sgb_trace_loop(q, t, uv, SGB_BVH_INVALID, false, false, vertex, dropped, SGB_BVH_PATH_SIBLINGS_ONLY, false,
                      overflow, unused);
       if (overflow) t = -maps[texel];  // start over from the root with what the trace found
     }
     if (overflow) sgb_trace_loop(q, t, uv, SGB_BVH_INVALID, false, false, -1, uvec2(0u), 0u, true, unused, unused);
-    maps[texel] = isinf(t) ? 0.0 : sgb_encode_distance(t, params.distance_scale);
+    maps[texel] = map_value(t);
   }
 }
 

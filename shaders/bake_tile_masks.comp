@@ -10,6 +10,7 @@
 
 #include "shared/bake_maps.h"
 #include "shared/hemisphere.h"
+#include "lib/bvh_records.glsl"
 
 layout(local_size_x = SGB_BAKE_TILE_MASKS_GROUP) in;
 
@@ -33,15 +34,14 @@ bool cone_meets_box(vec3 o, vec3 axis, float cos_h, float sin_h, vec3 lo, vec3 h
   if (dot(oc, axis) < (cos_h * cos_s - sin_h * sin_s - 1e-4) * dist) return false;
   // A point of the box that a ray of the cone reaches at distance t <= far lies within
   // t sin(h) <= far sin(h) of the axis, ahead of o: so the axis ray meets the box grown by that.
-  vec3 far_corner = max(abs(lo - o), abs(hi - o));
-  float grow = length(far_corner) * sin_h * 1.01 + 1e-6 * length(far_corner);
-  vec3 tiny = vec3(axis.x < 0.0 ? -1e-30 : 1e-30, axis.y < 0.0 ? -1e-30 : 1e-30, axis.z < 0.0 ? -1e-30 : 1e-30);
-  vec3 inv = 1.0 / mix(axis, tiny, lessThan(abs(axis), vec3(1e-30)));
+  float far = length(max(abs(lo - o), abs(hi - o)));
+  float grow = far * sin_h * 1.01 + 1e-6 * far;
+  vec3 inv = 1.0 / sgb_safe_direction(axis);
   vec3 t0 = (lo - grow - o) * inv, t1 = (hi + grow - o) * inv;
   vec3 tn = min(t0, t1), tf = max(t0, t1);
   float enter = max(max(tn.x, tn.y), max(tn.z, 0.0));
   float leave = min(min(tf.x, tf.y), tf.z);
-  return enter <= leave * 1.0001 + 1e-6 * length(far_corner);
+  return enter <= leave * 1.0001 + 1e-6 * far;
 }
 
 void main() {
@@ -61,12 +61,8 @@ void main() {
   uvec2 mask = uvec2(0u);
   for (uint k = 0u; k < head.y; ++k) {
     uvec4 c = texelFetch(bvh_origin_paths, int(head.x + k));
-    vec3 lo = grid_origin + vec3(uvec3(c.x & 0xFFFFu, c.x >> 16, c.y & 0xFFFFu)) * grid_scale;
-    vec3 hi = grid_origin + vec3(uvec3(c.y >> 16, c.z & 0xFFFFu, c.z >> 16)) * grid_scale;
-    if (cone_meets_box(o, axis, cos_h, sin_h, lo, hi)) {
-      if (k < 32u) mask.x |= 1u << k;
-      else mask.y |= 1u << (k - 32u);
-    }
+    vec3 lo = grid_origin + sgb_child_lo(c) * grid_scale, hi = grid_origin + sgb_child_hi(c) * grid_scale;
+    if (cone_meets_box(o, axis, cos_h, sin_h, lo, hi)) sgb_bvh_set_record(mask, k);
   }
   masks[row * tiles + tile] = mask;
 }

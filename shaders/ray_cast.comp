@@ -30,6 +30,6 @@ void main() {
   float t = ray.direction_tmax.w;
   vec2 uv;
   bool any_hit = params.mode == SGB_RAY_CAST_ANY;
-  uint tri = sgb_trace_ex(q, t, uv, params.ignore_triangle, any_hit, kDescendToOrigin, -1);
+  uint tri = sgb_trace_ex(q, t, uv, params.ignore_triangle, any_hit, kDescendToOrigin);
   hits[i] = RayHit(t, uv.x, uv.y, tri);
 }

@@ -81,7 +81,10 @@ int main(int argc, char** argv) {
         for (uint32_t c = 0; c < chunks; ++c) {
           const auto res = baker.bake(st, firsts[c], chunk, std::span<float>(gpu_maps).subspan(c * chunk * texels, chunk * texels));
           gpu_ms += res.gpu_ms;
-          if (rep == 0) retraced += res.retraced_rays, retrace_ms += res.retrace_gpu_ms;
+          if (rep == 0) {
+            retraced += res.retraced_rays;
+            retrace_ms += res.retrace_gpu_ms;
+          }
         }
       }));
       device_gpu.push_back(gpu_ms);

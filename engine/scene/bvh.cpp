@@ -239,9 +239,19 @@ std::vector<uint32_t> bvh_node_texels(const Bvh& bvh) {
   return out;
 }
 
+namespace {
+
+// A child's box corners in grid units, as lib/bvh_records.glsl's sgb_child_lo / sgb_child_hi.
+void child_grid_box(const gpu::BvhChild& c, glm::vec3& qlo, glm::vec3& qhi) {
+  qlo = glm::vec3(float(c.lo_xy & 0xFFFFu), float(c.lo_xy >> 16), float(c.lo_z_hi_x & 0xFFFFu));
+  qhi = glm::vec3(float(c.lo_z_hi_x >> 16), float(c.hi_yz & 0xFFFFu), float(c.hi_yz >> 16));
+}
+
+}  // namespace
+
 void bvh_child_bounds(const gpu::BvhHeader& h, const gpu::BvhChild& c, glm::vec3& lo, glm::vec3& hi) {
-  const glm::vec3 qlo(float(c.lo_xy & 0xFFFFu), float(c.lo_xy >> 16), float(c.lo_z_hi_x & 0xFFFFu));
-  const glm::vec3 qhi(float(c.lo_z_hi_x >> 16), float(c.hi_yz & 0xFFFFu), float(c.hi_yz >> 16));
+  glm::vec3 qlo, qhi;
+  child_grid_box(c, qlo, qhi);
   lo = glm::vec3(h.origin) + qlo * glm::vec3(h.scale);
   hi = glm::vec3(h.origin) + qhi * glm::vec3(h.scale);
 }
@@ -252,8 +262,8 @@ std::vector<gpu::BvhChild> bvh_origin_path_texels(const Bvh& bvh, std::span<cons
   const auto inner = [](uint32_t ref) { return ref != SGB_BVH_INVALID && (ref >> SGB_BVH_COUNT_SHIFT) == 0u; };
   // The shader's containment test (sgb_child_contains), in grid units.
   const auto contains = [](const gpu::BvhChild& c, glm::vec3 p) {
-    const glm::vec3 lo(float(c.lo_xy & 0xFFFFu), float(c.lo_xy >> 16), float(c.lo_z_hi_x & 0xFFFFu));
-    const glm::vec3 hi(float(c.lo_z_hi_x >> 16), float(c.hi_yz & 0xFFFFu), float(c.hi_yz >> 16));
+    glm::vec3 lo, hi;
+    child_grid_box(c, lo, hi);
     return c.ref != SGB_BVH_INVALID && glm::all(glm::greaterThanEqual(p, lo)) && glm::all(glm::lessThanEqual(p, hi));
   };
   for (size_t v = 0; v < origins.size(); ++v) {

@@ -18,6 +18,8 @@
 #ifndef SGB_LIB_BVH_GLSL
 #define SGB_LIB_BVH_GLSL
 
+#include "lib/bvh_records.glsl"
+
 // How many stack entries stay in registers (at most SGB_BVH_REGISTER_ENTRIES); the ray-cast
 // kernel makes it a specialization constant so that tests can send every ray down the full-stack
 // path.
@@ -42,10 +44,7 @@ SgbRayQuery sgb_make_ray_query(vec3 origin, vec3 direction, float t_min) {
   q.origin = origin;
   q.direction = direction;
   q.t_min = t_min;
-  vec3 tiny = vec3(direction.x < 0.0 ? -1e-30 : 1e-30, direction.y < 0.0 ? -1e-30 : 1e-30,
-                   direction.z < 0.0 ? -1e-30 : 1e-30);
-  vec3 safe = mix(direction, tiny, lessThan(abs(direction), vec3(1e-30)));
-  q.inv_direction = 1.0 / safe;
+  q.inv_direction = 1.0 / sgb_safe_direction(direction);
   vec3 a = abs(direction);
   int kz = a.x > a.y ? (a.x > a.z ? 0 : 2) : (a.y > a.z ? 1 : 2);
   int kx = kz == 2 ? 0 : kz + 1;
@@ -133,9 +132,6 @@ SgbBvhGrid sgb_bvh_grid(SgbRayQuery q) {
   return g;
 }
 
-// A child's box corners in grid units (16-bit coordinates, shared/bvh.h).
-vec3 sgb_child_lo(uvec4 c) { return vec3(uvec3(c.x & 0xFFFFu, c.x >> 16, c.y & 0xFFFFu)); }
-vec3 sgb_child_hi(uvec4 c) { return vec3(uvec3(c.y >> 16, c.z & 0xFFFFu, c.z >> 16)); }
 
 // Entry distance of the ray into a child's box; true when it enters before t_max.
 bool sgb_ray_child_box(SgbRayQuery q, SgbBvhGrid g, uvec4 c, float t_max, out float t_enter) {
@@ -301,20 +297,7 @@ void sgb_bvh_descend(SgbRayQuery q, SgbBvhGrid grid, float t_max, inout SgbBvhWa
 // visited last) and sets `dropped`, instead of `overflow`: the rest of the traversal is unchanged
 // and the caller traces the dropped siblings later (sgb_bvh_dropped_records names them). With
 // SIBLINGS_ONLY the deepest node is not visited (it was, by that earlier traversal).
-// Record masks: record k is bit k % 32 of component k / 32.
-uvec2 sgb_bvh_path_records(uvec4 head, uvec2 mask) {  // the bits of `mask` that name records of the path
-  return mask & uvec2(head.y >= 32u ? ~0u : (1u << head.y) - 1u,
-                      head.y >= 64u ? ~0u : (head.y > 32u ? (1u << (head.y - 32u)) - 1u : 0u));
-}
-uint sgb_bvh_take_lowest_record(inout uvec2 m) {  // clears and returns the lowest set bit (m != 0)
-  uint k = m.x != 0u ? uint(findLSB(m.x)) : 32u + uint(findLSB(m.y));
-  if (m.x != 0u)
-    m.x &= m.x - 1u;
-  else
-    m.y &= m.y - 1u;
-  return k;
-}
-
+// Record masks: lib/bvh_records.glsl.
 #define SGB_BVH_PATH_DROP_OLDEST 1u
 #define SGB_BVH_PATH_SIBLINGS_ONLY 2u
 void sgb_bvh_start_on_path(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint path, uvec2 mask, uint mode, inout SgbBvhWalk w) {
@@ -351,22 +334,11 @@ uvec2 sgb_bvh_dropped_records(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint 
   while ((m.x | m.y) != 0u) {
     uint k = sgb_bvh_take_lowest_record(m);
     float t_other;
-    if (sgb_ray_child_box(q, grid, texelFetch(bvh_origin_paths, int(head.x + k)), t_max, t_other)) {
-      if (k < 32u)
-        hits.x |= 1u << k;
-      else
-        hits.y |= 1u << (k - 32u);
-    }
+    if (sgb_ray_child_box(q, grid, texelFetch(bvh_origin_paths, int(head.x + k)), t_max, t_other)) sgb_bvh_set_record(hits, k);
   }
   int drop = bitCount(hits.x) + bitCount(hits.y) - SGB_BVH_STACK_REGISTERS;
   uvec2 dropped = uvec2(0u);
-  for (; drop > 0; --drop) {  // the lowest set bits: the first pushed
-    uint k = sgb_bvh_take_lowest_record(hits);
-    if (k < 32u)
-      dropped.x |= 1u << k;
-    else
-      dropped.y |= 1u << (k - 32u);
-  }
+  for (; drop > 0; --drop) sgb_bvh_set_record(dropped, sgb_bvh_take_lowest_record(hits));  // the first pushed
   return dropped;
 }
 #endif
@@ -435,10 +407,10 @@ uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint igno
 // root but with the t_max found so far; when no lane overflows, that second loop costs one masked
 // iteration.
 uint sgb_trace_ex(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore_triangle, bool any_hit,
-                  bool descend_to_origin, int origin_path) {
+                  bool descend_to_origin) {
   bool overflow, unused_dropped;
-  uint hit_triangle = sgb_trace_loop(q, t_max, hit_uv, ignore_triangle, any_hit, descend_to_origin, origin_path, uvec2(~0u),
-                                     0u, false, overflow, unused_dropped);
+  uint hit_triangle = sgb_trace_loop(q, t_max, hit_uv, ignore_triangle, any_hit, descend_to_origin, -1, uvec2(0u), 0u,
+                                     false, overflow, unused_dropped);
   if (overflow) {
     vec2 uv;
     bool unused, unused_dropped;
@@ -452,7 +424,7 @@ uint sgb_trace_ex(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore
 }
 
 uint sgb_trace(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint ignore_triangle, bool any_hit) {
-  return sgb_trace_ex(q, t_max, hit_uv, ignore_triangle, any_hit, false, -1);
+  return sgb_trace_ex(q, t_max, hit_uv, ignore_triangle, any_hit, false);
 }
 
 #endif
