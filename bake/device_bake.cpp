@@ -15,16 +15,20 @@ namespace sgb::bake {
 
 using namespace graph;
 
+glm::uvec2 bake_mask_tiles(uint32_t r) {
+  return {(r + SGB_BAKE_MASK_TILE_W - 1) / SGB_BAKE_MASK_TILE_W, (r + SGB_BAKE_MASK_TILE_H - 1) / SGB_BAKE_MASK_TILE_H};
+}
+
 std::vector<gpu::BakeTileCone> bake_tile_cones(uint32_t r) {
-  const uint32_t side = (r + SGB_BAKE_MAPS_TILE - 1) / SGB_BAKE_MAPS_TILE;
-  std::vector<gpu::BakeTileCone> cones(size_t(side) * side);
+  const glm::uvec2 side = bake_mask_tiles(r);
+  std::vector<gpu::BakeTileCone> cones(size_t(side.x) * side.y);
   std::vector<glm::dvec3> dirs;
-  for (uint32_t ty = 0; ty < side; ++ty)
-    for (uint32_t tx = 0; tx < side; ++tx) {
+  for (uint32_t ty = 0; ty < side.y; ++ty)
+    for (uint32_t tx = 0; tx < side.x; ++tx) {
       dirs.clear();
       glm::dvec3 sum(0.0);
-      for (uint32_t j = ty * SGB_BAKE_MAPS_TILE; j < std::min(r, (ty + 1) * SGB_BAKE_MAPS_TILE); ++j)
-        for (uint32_t i = tx * SGB_BAKE_MAPS_TILE; i < std::min(r, (tx + 1) * SGB_BAKE_MAPS_TILE); ++i) {
+      for (uint32_t j = ty * SGB_BAKE_MASK_TILE_H; j < std::min(r, (ty + 1) * SGB_BAKE_MASK_TILE_H); ++j)
+        for (uint32_t i = tx * SGB_BAKE_MASK_TILE_W; i < std::min(r, (tx + 1) * SGB_BAKE_MASK_TILE_W); ++i) {
           const glm::vec2 s((float(i) + 0.5f) / float(r), (float(j) + 0.5f) / float(r));
           dirs.push_back(glm::normalize(glm::dvec3(gpu::sgb_hemisphere_direction(s))));
           sum += dirs.back();
@@ -33,7 +37,7 @@ std::vector<gpu::BakeTileCone> bake_tile_cones(uint32_t r) {
       double cos_max = 1.0;
       for (const glm::dvec3& d : dirs) cos_max = std::min(cos_max, glm::dot(d, axis));
       const double half = std::acos(std::clamp(cos_max, -1.0, 1.0)) + 1e-3;
-      cones[size_t(ty) * side + tx].axis_cos = glm::vec4(glm::vec3(axis), float(std::cos(std::min(half, 3.14159))));
+      cones[size_t(ty) * side.x + tx].axis_cos = glm::vec4(glm::vec3(axis), float(std::cos(std::min(half, 3.14159))));
     }
   return cones;
 }
@@ -57,14 +61,15 @@ BakeMapsOutput add_bake_maps_pass(Graph& g, const passes::SceneBuffers& scene, c
                                   const gpu::BakeMapsParams& params) {
   const passes::BvhBuffers& bvh = scene.bvh;
   const uint64_t texels = uint64_t(params.vertex_count) * params.resolution * params.resolution;
-  const uint32_t tiles = params.tiles_per_side * params.tiles_per_side;
+  const glm::uvec2 mask_side = bake_mask_tiles(params.resolution);
+  const uint32_t mask_tiles = mask_side.x * mask_side.y;
   BufferHandle masks;
   g.add_pass("bake-tile-masks", [&](PassBuilder& b) {
     b.read(bvh.nodes, Access::SampledRead);
     b.read(scene.vertices, Access::SampledRead);
     b.read(tables.paths, Access::SampledRead);
     b.read(tables.cones, Access::SampledRead);
-    masks = b.write(b.create("bake-tile-masks", BufferDesc{uint64_t(tiles) * params.vertex_count * 8, false}));
+    masks = b.write(b.create("bake-tile-masks", BufferDesc{uint64_t(mask_tiles) * params.vertex_count * 8, false}));
     return [=, m = masks, node_view = bvh.node_texels, vertex_view = scene.vertex_texels](PassContext& ctx) {
       static const vk::BindingDecl mask_bindings[] = {
           {SGB_BAKE_TILE_MASKS_BINDING_NODES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
@@ -81,15 +86,15 @@ BakeMapsOutput add_bake_maps_pass(Graph& g, const passes::SceneBuffers& scene, c
                              .uniform_texel_buffer(SGB_BAKE_TILE_MASKS_BINDING_CONES, tables.cone_texels)
                              .storage_buffer(SGB_BAKE_TILE_MASKS_BINDING_MASKS, ctx.buffer(m)));
       ctx.push_constants(pipeline, params);
-      ctx.dispatch((tiles + SGB_BAKE_TILE_MASKS_GROUP - 1) / SGB_BAKE_TILE_MASKS_GROUP, params.vertex_count);
+      ctx.dispatch((mask_tiles + SGB_BAKE_TILE_MASKS_GROUP - 1) / SGB_BAKE_TILE_MASKS_GROUP, params.vertex_count);
     };
   });
   static const vk::BindingDecl bindings[] = {
-      {SGB_BAKE_MAPS_BINDING_NODES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
-      {SGB_BAKE_MAPS_BINDING_TRIANGLES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
-      {SGB_BAKE_MAPS_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+      {SGB_BAKE_MAPS_BINDING_NODES, VK_DESCRIPTOR_TYPE_STORAGE_TEXEL_BUFFER},
+      {SGB_BAKE_MAPS_BINDING_TRIANGLES, VK_DESCRIPTOR_TYPE_STORAGE_TEXEL_BUFFER},
+      {SGB_BAKE_MAPS_BINDING_VERTICES, VK_DESCRIPTOR_TYPE_STORAGE_TEXEL_BUFFER},
       {SGB_BAKE_MAPS_BINDING_MAPS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
-      {SGB_BAKE_MAPS_BINDING_PATHS, VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER},
+      {SGB_BAKE_MAPS_BINDING_PATHS, VK_DESCRIPTOR_TYPE_STORAGE_TEXEL_BUFFER},
       {SGB_BAKE_MAPS_BINDING_RETRACE, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
       {SGB_BAKE_MAPS_BINDING_MASKS, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
   };
@@ -103,10 +108,10 @@ BakeMapsOutput add_bake_maps_pass(Graph& g, const passes::SceneBuffers& scene, c
   BufferHandle maps;
   const auto pass = [&](const char* name, bool retrace) {
     g.add_pass(name, [&](PassBuilder& b) {
-      b.read(bvh.nodes, Access::SampledRead);
-      b.read(bvh.triangles, Access::SampledRead);
-      b.read(scene.vertices, Access::SampledRead);
-      b.read(tables.paths, Access::SampledRead);
+      b.read(bvh.nodes);  // storage texel buffers, as the other tables
+      b.read(bvh.triangles);
+      b.read(scene.vertices);
+      b.read(tables.paths);
       b.read(masks);
       maps = retrace ? b.write(maps, Access::StorageReadWrite) : b.write(b.create("distance-maps", BufferDesc{texels * 4, false}));
       list = b.write(list, Access::StorageReadWrite);
@@ -115,11 +120,11 @@ BakeMapsOutput add_bake_maps_pass(Graph& g, const passes::SceneBuffers& scene, c
         const uint32_t spec[] = {retrace ? 1u : 0u};
         vk::ComputePipeline& pipeline = ctx.pipeline("bake_maps", bindings, sizeof(gpu::BakeMapsParams), spec);
         ctx.bind(pipeline, vk::DescriptorWriter()
-                               .uniform_texel_buffer(SGB_BAKE_MAPS_BINDING_NODES, node_view)
-                               .uniform_texel_buffer(SGB_BAKE_MAPS_BINDING_TRIANGLES, triangle_view)
-                               .uniform_texel_buffer(SGB_BAKE_MAPS_BINDING_VERTICES, vertex_view)
+                               .storage_texel_buffer(SGB_BAKE_MAPS_BINDING_NODES, node_view)
+                               .storage_texel_buffer(SGB_BAKE_MAPS_BINDING_TRIANGLES, triangle_view)
+                               .storage_texel_buffer(SGB_BAKE_MAPS_BINDING_VERTICES, vertex_view)
                                .storage_buffer(SGB_BAKE_MAPS_BINDING_MAPS, ctx.buffer(m))
-                               .uniform_texel_buffer(SGB_BAKE_MAPS_BINDING_PATHS, path_view)
+                               .storage_texel_buffer(SGB_BAKE_MAPS_BINDING_PATHS, path_view)
                                .storage_buffer(SGB_BAKE_MAPS_BINDING_RETRACE, ctx.buffer(l))
                                .storage_buffer(SGB_BAKE_MAPS_BINDING_MASKS, ctx.buffer(tm)));
         ctx.push_constants(pipeline, params);
@@ -158,10 +163,12 @@ DeviceMapBaker::Result DeviceMapBaker::bake(const MapBakeSettings& st, uint32_t 
   if (out.size() != uint64_t(r) * r * count)
     throw Error(fmt::format("bake: output holds {} floats, expected {} ({} vertices x {} texels)", out.size(),
                             uint64_t(r) * r * count, count, uint64_t(r) * r));
-  if (2 * row_bytes > max_batch_bytes)
-    throw Error(fmt::format("bake: one {}x{} map and its retrace list take {} bytes, more than the batch budget of {} "
-                            "bytes; raise the budget or lower the resolution",
-                            r, r, 2 * row_bytes, max_batch_bytes));
+  const glm::uvec2 mask_tiles = bake_mask_tiles(r);
+  const uint64_t batch_row_bytes = 2 * row_bytes + uint64_t(mask_tiles.x) * mask_tiles.y * sizeof(glm::uvec2);
+  if (batch_row_bytes > max_batch_bytes)
+    throw Error(fmt::format("bake: one {}x{} map, its retrace list and its tile masks take {} bytes, more than the batch "
+                            "budget of {} bytes; raise the budget or lower the resolution",
+                            r, r, batch_row_bytes, max_batch_bytes));
   const uint64_t vtexels = uint64_t(visibility_resolution) * visibility_resolution;
   if (visibility_resolution > 0) {
     check_visibility_resolution(r, visibility_resolution);
@@ -169,11 +176,11 @@ DeviceMapBaker::Result DeviceMapBaker::bake(const MapBakeSettings& st, uint32_t 
       throw Error(fmt::format("bake: visibility output holds {} floats, expected {} ({} vertices x {} texels)",
                               visibility_out.size(), vtexels * count, count, vtexels));
   }
-  // Rows per batch: the byte budget (the maps and the retrace list, 4 bytes per texel each), the
-  // storage-buffer range, and 65535 groups in y.
+  // Rows per batch: the byte budget (the maps and the retrace list, 4 bytes per texel each, and
+  // the tile masks), the storage-buffer range, and 65535 groups in y.
   const uint64_t range = context_.properties().limits.maxStorageBufferRange - SGB_BAKE_MAPS_RETRACE_HEADER_BYTES;
   const uint32_t batch =
-      uint32_t(std::min<uint64_t>({max_batch_bytes / (2 * row_bytes), range / row_bytes, 65535u, uint64_t(count)}));
+      uint32_t(std::min<uint64_t>({max_batch_bytes / batch_row_bytes, range / row_bytes, 65535u, uint64_t(count)}));
   Result result;
   gpu::BakeMapsParams params{};
   params.resolution = r;

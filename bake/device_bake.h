@@ -39,15 +39,18 @@ class BakeMapsTableBuffers {
   uint32_t resolution_;
 };
 
-// For an R x R map, one cone per 8 x 8 tile (row-major, as bake-maps numbers its groups) in the
-// vertex frame: the axis through the tile's texel directions and the cosine of the largest angle
-// between it and any of them, widened by 1e-3 rad for rounding.
+// Mask tiles (SGB_BAKE_MASK_TILE_W x _H texels, shared/bake_maps.h) across and down an R x R map.
+glm::uvec2 bake_mask_tiles(uint32_t resolution);
+
+// For an R x R map, one cone per mask tile (row-major) in the vertex frame: the axis through the
+// tile's texel directions and the cosine of the largest angle between it and any of them, widened
+// by 1e-3 rad for rounding.
 std::vector<gpu::BakeTileCone> bake_tile_cones(uint32_t resolution);
 
 struct BakeMapsOutput {
   graph::BufferHandle maps;          // "distance-maps": params.vertex_count rows of R * R floats
   graph::BufferHandle retrace_list;  // "bake-retrace-list": its first uint counts the rays retraced
-  graph::BufferHandle tile_masks;    // "bake-tile-masks": a uvec2 per (row, tile), shared/bake_maps.h
+  graph::BufferHandle tile_masks;    // "bake-tile-masks": a uvec2 per (row, mask tile), shared/bake_maps.h
 };
 
 // Passes "bake-tile-masks" (shaders/bake_tile_masks.comp), "bake-maps" and "bake-maps-retrace"

@@ -23,13 +23,20 @@ layout(local_size_x = SGB_BAKE_MAPS_TILE, local_size_y = SGB_BAKE_MAPS_TILE) in;
 
 layout(constant_id = 0) const bool kRetrace = false;
 
-layout(binding = SGB_BAKE_MAPS_BINDING_NODES) uniform usamplerBuffer bvh_node_texels;
-layout(binding = SGB_BAKE_MAPS_BINDING_TRIANGLES) uniform samplerBuffer bvh_triangle_texels;
-// Texel 2i: vertex i's ray origin, 2i + 1 its normal (a texel fetch: a storage buffer's load is a
+// The BVH's tables as storage texel buffers: on lavapipe an image load is inline code (8 loads and
+// a transpose), where a texel fetch of a 128-bit format is a called function around which the
+// traversal loop's live registers are spilled (the loop: 1012 instructions an iteration against
+// 914 plus seven calls of ~48; 4% faster).
+layout(binding = SGB_BAKE_MAPS_BINDING_NODES, rgba32ui) uniform readonly restrict uimageBuffer bvh_node_image;
+layout(binding = SGB_BAKE_MAPS_BINDING_TRIANGLES, rgba32f) uniform readonly restrict imageBuffer bvh_triangle_image;
+#define SGB_BVH_NODE_TEXEL(i) imageLoad(bvh_node_image, i)
+#define SGB_BVH_TRIANGLE_TEXEL(i) imageLoad(bvh_triangle_image, i)
+#define SGB_BVH_PATH_TEXEL(i) imageLoad(bvh_path_image, i)
+// Texel 2i: vertex i's ray origin, 2i + 1 its normal (an image load: a storage buffer's load is a
 // loop over the lanes on lavapipe, even at an address they share).
-layout(binding = SGB_BAKE_MAPS_BINDING_VERTICES) uniform samplerBuffer vertex_texels;
+layout(binding = SGB_BAKE_MAPS_BINDING_VERTICES, rgba32f) uniform readonly restrict imageBuffer vertex_image;
 layout(std430, binding = SGB_BAKE_MAPS_BINDING_MAPS) buffer Maps { float maps[]; };
-layout(binding = SGB_BAKE_MAPS_BINDING_PATHS) uniform usamplerBuffer bvh_origin_paths;
+layout(binding = SGB_BAKE_MAPS_BINDING_PATHS, rgba32ui) uniform readonly restrict uimageBuffer bvh_path_image;
 layout(std430, binding = SGB_BAKE_MAPS_BINDING_RETRACE) buffer Retrace {
   uint retrace_count;
   uint retrace_pad[3];
@@ -45,17 +52,18 @@ const uint kDroppedSiblings = 0x80000000u;  // retrace list entry: texel | this 
 #include "lib/bvh.glsl"
 
 SgbRayQuery texel_ray(int vertex, uint i, uint j) {
-  vec3 n = texelFetch(vertex_texels, 2 * vertex + 1).xyz;
+  vec3 n = imageLoad(vertex_image, 2 * vertex + 1).xyz;
   float r = float(params.resolution);
   vec3 d = sgb_vertex_frame(n) * sgb_hemisphere_direction(vec2((float(i) + 0.5f) / r, (float(j) + 0.5f) / r));
-  vec3 origin = texelFetch(vertex_texels, 2 * vertex).xyz;  // bake_origins: already off the surface
+  vec3 origin = imageLoad(vertex_image, 2 * vertex).xyz;  // bake_origins: already off the surface
   return sgb_make_ray_query(origin, d, 0.0);
 }
 
-// The path records that texel (i, j)'s tile may meet (bake-tile-masks).
+// The path records that texel (i, j)'s mask tile may meet (bake-tile-masks).
 uvec2 tile_mask(uint row, uint i, uint j) {
-  uint tile = (j / SGB_BAKE_MAPS_TILE) * params.tiles_per_side + i / SGB_BAKE_MAPS_TILE;
-  return tile_masks[row * params.tiles_per_side * params.tiles_per_side + tile];
+  uint tiles_x = (params.resolution + SGB_BAKE_MASK_TILE_W - 1u) / SGB_BAKE_MASK_TILE_W;
+  uint tiles = tiles_x * ((params.resolution + SGB_BAKE_MASK_TILE_H - 1u) / SGB_BAKE_MASK_TILE_H);
+  return tile_masks[row * tiles + (j / SGB_BAKE_MASK_TILE_H) * tiles_x + i / SGB_BAKE_MASK_TILE_W];
 }
 
 // The map's value for a finished trace: t is still infinite for a miss.
@@ -65,8 +73,12 @@ void trace() {
   uint row = gl_WorkGroupID.y;
   if (row >= params.vertex_count) return;
   uint tile = gl_WorkGroupID.x;
-  uint i = (tile % params.tiles_per_side) * SGB_BAKE_MAPS_TILE + gl_LocalInvocationID.x;
-  uint j = (tile / params.tiles_per_side) * SGB_BAKE_MAPS_TILE + gl_LocalInvocationID.y;
+  // The 8 invocations that lavapipe runs as one SIMD vector (consecutive x) trace a 4 x 2 block of
+  // texels, not a row of 8: closer directions, fewer loop iterations waiting on the slowest lane
+  // (21.1 against 21.9 per vector on the paper scene).
+  uint lane = gl_LocalInvocationID.x, simd_row = gl_LocalInvocationID.y;
+  uint i = (tile % params.tiles_per_side) * SGB_BAKE_MAPS_TILE + (simd_row & 1u) * 4u + (lane & 3u);
+  uint j = (tile / params.tiles_per_side) * SGB_BAKE_MAPS_TILE + (simd_row >> 1) * 2u + (lane >> 2);
   if (i >= params.resolution || j >= params.resolution) return;  // out of the map (R not a multiple of 8)
   int vertex = int(params.first_vertex + row);
   SgbRayQuery q = texel_ray(vertex, i, j);

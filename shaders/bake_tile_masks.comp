@@ -1,6 +1,7 @@
 #version 460
-// bake-tile-masks: for each tile of each vertex's map (the 8 x 8 rays of one bake-maps group),
-// which of the vertex's origin-path records (shared/bvh.h) any of the tile's rays may hit. The
+// bake-tile-masks: for each mask tile of each vertex's map (the 4 x 2 rays of one SIMD vector of
+// bake-maps on lavapipe: shared/bake_maps.h), which of the vertex's origin-path records
+// (shared/bvh.h) any of the tile's rays may hit. The
 // tile's directions lie in a cone (its axis and half-angle, from the host: BakeTileCone); a record
 // whose box that cone misses is skipped by all 64 rays, which would each have box-tested it
 // (sgb_bvh_start_on_path). On the paper scene a vertex's path has 15.6 records, a tile's rays hit
@@ -45,7 +46,8 @@ bool cone_meets_box(vec3 o, vec3 axis, float cos_h, float sin_h, vec3 lo, vec3 h
 }
 
 void main() {
-  uint tiles = params.tiles_per_side * params.tiles_per_side;
+  uint tiles_x = (params.resolution + SGB_BAKE_MASK_TILE_W - 1u) / SGB_BAKE_MASK_TILE_W;
+  uint tiles = tiles_x * ((params.resolution + SGB_BAKE_MASK_TILE_H - 1u) / SGB_BAKE_MASK_TILE_H);
   uint tile = gl_GlobalInvocationID.x;
   uint row = gl_WorkGroupID.y;
   if (tile >= tiles || row >= params.vertex_count) return;

@@ -27,11 +27,17 @@ std::unique_ptr<PersistentBuffer> PersistentBuffer::upload(GraphExecutor& execut
                      name + "-staging");
   std::memset(staging.mapped(), 0, size);
   if (bytes > 0) std::memcpy(staging.mapped(), data, bytes);
-  result->buffer_ = vk::Buffer(context, executor.allocator(), size,
-                               VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT |
-                                   VK_BUFFER_USAGE_TRANSFER_SRC_BIT | VK_BUFFER_USAGE_UNIFORM_TEXEL_BUFFER_BIT |
-                                   VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT,
-                               vk::MemoryUsage::DeviceLocal, name);
+  VkBufferUsageFlags usage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_DST_BIT |
+                             VK_BUFFER_USAGE_TRANSFER_SRC_BIT | VK_BUFFER_USAGE_UNIFORM_TEXEL_BUFFER_BIT |
+                             VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT;
+  if (texel_format != VK_FORMAT_UNDEFINED) {
+    // The view may also serve as a storage texel buffer (read as an image: bake-maps) where the
+    // format allows it; a buffer with that usage may only have views of such formats.
+    VkFormatProperties props;
+    vkGetPhysicalDeviceFormatProperties(context.physical_device(), texel_format, &props);
+    if (props.bufferFeatures & VK_FORMAT_FEATURE_STORAGE_TEXEL_BUFFER_BIT) usage |= VK_BUFFER_USAGE_STORAGE_TEXEL_BUFFER_BIT;
+  }
+  result->buffer_ = vk::Buffer(context, executor.allocator(), size, usage, vk::MemoryUsage::DeviceLocal, name);
   result->physical_ = ImportedPhysical{&result->buffer_, nullptr, Access::None};
   if (texel_format != VK_FORMAT_UNDEFINED) {
     VkBufferViewCreateInfo info{VK_STRUCTURE_TYPE_BUFFER_VIEW_CREATE_INFO};

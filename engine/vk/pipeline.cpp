@@ -108,6 +108,7 @@ VkDescriptorPool DescriptorAllocator::new_pool() {
       {VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, 128},
       {VK_DESCRIPTOR_TYPE_STORAGE_IMAGE, 256},
       {VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER, 128},
+      {VK_DESCRIPTOR_TYPE_STORAGE_TEXEL_BUFFER, 128},
   };
   VkDescriptorPoolCreateInfo info{VK_STRUCTURE_TYPE_DESCRIPTOR_POOL_CREATE_INFO};
   info.maxSets = 256;
@@ -160,6 +161,11 @@ DescriptorWriter& DescriptorWriter::uniform_texel_buffer(uint32_t binding, VkBuf
   return *this;
 }
 
+DescriptorWriter& DescriptorWriter::storage_texel_buffer(uint32_t binding, VkBufferView view) {
+  entries_.push_back({binding, VK_DESCRIPTOR_TYPE_STORAGE_TEXEL_BUFFER, {}, {}, view});
+  return *this;
+}
+
 void DescriptorWriter::write(Context& context, const ComputePipeline& pipeline, VkDescriptorSet set) const {
   std::vector<VkWriteDescriptorSet> writes;
   for (const BindingDecl& decl : pipeline.bindings()) {
@@ -177,7 +183,8 @@ void DescriptorWriter::write(Context& context, const ComputePipeline& pipeline, 
     w.descriptorCount = 1;
     w.descriptorType = e.type;
     if (e.type == VK_DESCRIPTOR_TYPE_STORAGE_IMAGE) w.pImageInfo = &e.image;
-    else if (e.type == VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER) w.pTexelBufferView = &e.texel_view;
+    else if (e.type == VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER || e.type == VK_DESCRIPTOR_TYPE_STORAGE_TEXEL_BUFFER)
+      w.pTexelBufferView = &e.texel_view;
     else w.pBufferInfo = &e.buffer;
     writes.push_back(w);
   }

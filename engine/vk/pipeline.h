@@ -94,6 +94,7 @@ class DescriptorWriter {
   DescriptorWriter& uniform_buffer(uint32_t binding, VkBuffer buffer, VkDeviceSize offset = 0, VkDeviceSize range = VK_WHOLE_SIZE);
   DescriptorWriter& storage_image(uint32_t binding, VkImageView view);
   DescriptorWriter& uniform_texel_buffer(uint32_t binding, VkBufferView view);
+  DescriptorWriter& storage_texel_buffer(uint32_t binding, VkBufferView view);
   void write(Context& context, const ComputePipeline& pipeline, VkDescriptorSet set) const;
 
  private:

@@ -1,5 +1,6 @@
 // BVH traversal (layout: shared/bvh.h). The including shader declares, before including this file,
 //   uniform usamplerBuffer bvh_node_texels;  uniform samplerBuffer bvh_triangle_texels;
+// (or declares them as images and defines SGB_BVH_NODE_TEXEL and SGB_BVH_TRIANGLE_TEXEL: below)
 // and defines SGB_BVH_GROUP_SIZE (invocations per work group). No recursion: one loop of node steps
 // and triangle tests (sgb_trace_loop) with the stack in registers, and SGB_BVH_MAX_DEPTH entries
 // per invocation of shared memory for the rare ray that needs a deeper stack (sgb_trace). Why it
@@ -19,6 +20,17 @@
 #define SGB_LIB_BVH_GLSL
 
 #include "lib/bvh_records.glsl"
+
+// How the tables are read; a shader that declares them as images defines these first.
+#ifndef SGB_BVH_NODE_TEXEL
+#define SGB_BVH_NODE_TEXEL(i) texelFetch(bvh_node_texels, i)
+#endif
+#ifndef SGB_BVH_TRIANGLE_TEXEL
+#define SGB_BVH_TRIANGLE_TEXEL(i) texelFetch(bvh_triangle_texels, i)
+#endif
+#ifndef SGB_BVH_PATH_TEXEL
+#define SGB_BVH_PATH_TEXEL(i) texelFetch(bvh_origin_paths, i)
+#endif
 
 // How many stack entries stay in registers (at most SGB_BVH_REGISTER_ENTRIES); the ray-cast
 // kernel makes it a specialization constant so that tests can send every ray down the full-stack
@@ -123,8 +135,8 @@ struct SgbBvhGrid {
 };
 
 SgbBvhGrid sgb_bvh_grid(SgbRayQuery q) {
-  vec3 origin = uintBitsToFloat(texelFetch(bvh_node_texels, 0).xyz);
-  vec3 scale = uintBitsToFloat(texelFetch(bvh_node_texels, 1).xyz);
+  vec3 origin = uintBitsToFloat(SGB_BVH_NODE_TEXEL(0).xyz);
+  vec3 scale = uintBitsToFloat(SGB_BVH_NODE_TEXEL(1).xyz);
   SgbBvhGrid g;
   g.scale_t = scale * q.inv_direction;
   g.origin_t = (origin - q.origin) * q.inv_direction;
@@ -147,8 +159,8 @@ bool sgb_ray_child_box(SgbRayQuery q, SgbBvhGrid g, uvec4 c, float t_max, out fl
 
 BvhTriangle sgb_bvh_triangle(uint i) {
   int b = int(i) * 3;
-  return BvhTriangle(texelFetch(bvh_triangle_texels, b), texelFetch(bvh_triangle_texels, b + 1),
-                     texelFetch(bvh_triangle_texels, b + 2));
+  return BvhTriangle(SGB_BVH_TRIANGLE_TEXEL(b), SGB_BVH_TRIANGLE_TEXEL(b + 1),
+                     SGB_BVH_TRIANGLE_TEXEL(b + 2));
 }
 
 // The traversal's state between steps. The stack: with full_stack false it lives in registers
@@ -216,8 +228,8 @@ void sgb_bvh_step(SgbRayQuery q, SgbBvhGrid grid, float t_max, const bool full_s
     if (full_stack) --w.sp;
   }
   if (w.cur != SGB_BVH_INVALID && (w.cur >> SGB_BVH_COUNT_SHIFT) == 0u && !w.overflow) {
-    uvec4 cl = texelFetch(bvh_node_texels, SGB_BVH_HEADER_TEXELS + 2 * int(w.cur));
-    uvec4 cr = texelFetch(bvh_node_texels, SGB_BVH_HEADER_TEXELS + 2 * int(w.cur) + 1);
+    uvec4 cl = SGB_BVH_NODE_TEXEL(SGB_BVH_HEADER_TEXELS + 2 * int(w.cur));
+    uvec4 cr = SGB_BVH_NODE_TEXEL(SGB_BVH_HEADER_TEXELS + 2 * int(w.cur) + 1);
     float t_left, t_right;
     bool hit_left = sgb_ray_child_box(q, grid, cl, t_max, t_left) && cl.w != SGB_BVH_INVALID;
     bool hit_right = sgb_ray_child_box(q, grid, cr, t_max, t_right) && cr.w != SGB_BVH_INVALID;
@@ -262,8 +274,8 @@ bool sgb_child_contains(uvec4 c, vec3 p) {
 // main loop), at a leaf, or on a stack overflow.
 void sgb_bvh_descend(SgbRayQuery q, SgbBvhGrid grid, float t_max, inout SgbBvhWalk w) {
   while (w.cur != SGB_BVH_INVALID && (w.cur >> SGB_BVH_COUNT_SHIFT) == 0u) {
-    uvec4 cl = texelFetch(bvh_node_texels, SGB_BVH_HEADER_TEXELS + 2 * int(w.cur));
-    uvec4 cr = texelFetch(bvh_node_texels, SGB_BVH_HEADER_TEXELS + 2 * int(w.cur) + 1);
+    uvec4 cl = SGB_BVH_NODE_TEXEL(SGB_BVH_HEADER_TEXELS + 2 * int(w.cur));
+    uvec4 cr = SGB_BVH_NODE_TEXEL(SGB_BVH_HEADER_TEXELS + 2 * int(w.cur) + 1);
     bool in_left = sgb_child_contains(cl, grid.ray_origin);
     bool in_right = sgb_child_contains(cr, grid.ray_origin);
     if (!in_left && !in_right) break;
@@ -301,11 +313,11 @@ void sgb_bvh_descend(SgbRayQuery q, SgbBvhGrid grid, float t_max, inout SgbBvhWa
 #define SGB_BVH_PATH_DROP_OLDEST 1u
 #define SGB_BVH_PATH_SIBLINGS_ONLY 2u
 void sgb_bvh_start_on_path(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint path, uvec2 mask, uint mode, inout SgbBvhWalk w) {
-  uvec4 head = texelFetch(bvh_origin_paths, int(path));
+  uvec4 head = SGB_BVH_PATH_TEXEL(int(path));
   uvec2 m = sgb_bvh_path_records(head, mask);
   while ((m.x | m.y) != 0u) {
     uint k = sgb_bvh_take_lowest_record(m);
-    uvec4 other = texelFetch(bvh_origin_paths, int(head.x + k));
+    uvec4 other = SGB_BVH_PATH_TEXEL(int(head.x + k));
     float t_other;
     if (sgb_ray_child_box(q, grid, other, t_max, t_other)) {
       if (sgb_bvh_registers_full(w)) {
@@ -328,13 +340,13 @@ void sgb_bvh_start_on_path(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint pat
 // called with the same mask and the t_max it started from): of the records whose box the ray
 // hits, all but the last SGB_BVH_STACK_REGISTERS.
 uvec2 sgb_bvh_dropped_records(SgbRayQuery q, SgbBvhGrid grid, float t_max, uint path, uvec2 mask) {
-  uvec4 head = texelFetch(bvh_origin_paths, int(path));
+  uvec4 head = SGB_BVH_PATH_TEXEL(int(path));
   uvec2 m = sgb_bvh_path_records(head, mask);
   uvec2 hits = uvec2(0u);
   while ((m.x | m.y) != 0u) {
     uint k = sgb_bvh_take_lowest_record(m);
     float t_other;
-    if (sgb_ray_child_box(q, grid, texelFetch(bvh_origin_paths, int(head.x + k)), t_max, t_other)) sgb_bvh_set_record(hits, k);
+    if (sgb_ray_child_box(q, grid, SGB_BVH_PATH_TEXEL(int(head.x + k)), t_max, t_other)) sgb_bvh_set_record(hits, k);
   }
   int drop = bitCount(hits.x) + bitCount(hits.y) - SGB_BVH_STACK_REGISTERS;
   uvec2 dropped = uvec2(0u);

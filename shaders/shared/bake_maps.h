@@ -9,18 +9,22 @@
 
 #define SGB_BAKE_MAPS_TILE 8
 #define SGB_BAKE_MAPS_GROUP 64
-#define SGB_BAKE_MAPS_BINDING_NODES 0      // uniform texel buffer (BVH nodes)
-#define SGB_BAKE_MAPS_BINDING_TRIANGLES 1  // uniform texel buffer (BVH triangles)
-#define SGB_BAKE_MAPS_BINDING_VERTICES 2   // uniform texel buffer (RGBA32F): SceneVertex texels
+#define SGB_BAKE_MAPS_BINDING_NODES 0      // storage texel buffer (RGBA32UI, read only): BVH nodes
+#define SGB_BAKE_MAPS_BINDING_TRIANGLES 1  // storage texel buffer (RGBA32F, read only): BVH triangles
+#define SGB_BAKE_MAPS_BINDING_VERTICES 2   // storage texel buffer (RGBA32F, read only): SceneVertex texels
 #define SGB_BAKE_MAPS_BINDING_MAPS 3       // storage buffer of float: batch rows of R * R
-#define SGB_BAKE_MAPS_BINDING_PATHS 4      // uniform texel buffer (RGBA32UI): the origins' paths (shared/bvh.h)
+#define SGB_BAKE_MAPS_BINDING_PATHS 4      // storage texel buffer (RGBA32UI, read only): the origins' paths (shared/bvh.h)
 #define SGB_BAKE_MAPS_BINDING_RETRACE 5    // storage buffer: count, 3 pads, then batch texel indices
 #define SGB_BAKE_MAPS_RETRACE_HEADER_BYTES 16
 #define SGB_BAKE_MAPS_RETRACE_GROUPS 256   // groups of the retrace's grid-stride loop (at most)
 
-// bake-tile-masks (shaders/bake_tile_masks.comp): per (vertex row, tile) a uvec2, bit k set when
-// the tile's rays may hit the vertex's path record k (origin paths hold at most 63 records:
-// SGB_BVH_MAX_DEPTH). Work groups of 64 tiles of one row.
+// bake-tile-masks (shaders/bake_tile_masks.comp): per (vertex row, mask tile) a uvec2, bit k set
+// when the mask tile's rays may hit the vertex's path record k (origin paths hold at most 63
+// records: SGB_BVH_MAX_DEPTH). A mask tile is the 4 x 2 texels that one SIMD vector of bake-maps
+// traces on lavapipe (8 invocations); ceil(R / 4) x ceil(R / 2) of them per map, row-major. Work
+// groups of 64 mask tiles of one row.
+#define SGB_BAKE_MASK_TILE_W 4
+#define SGB_BAKE_MASK_TILE_H 2
 #define SGB_BAKE_TILE_MASKS_GROUP 64
 #define SGB_BAKE_TILE_MASKS_BINDING_NODES 0     // uniform texel buffer (BVH nodes: the header's grid)
 #define SGB_BAKE_TILE_MASKS_BINDING_VERTICES 1  // uniform texel buffer (RGBA32F): SceneVertex texels

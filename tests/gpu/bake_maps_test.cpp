@@ -92,36 +92,38 @@ TEST_F(BakeMapsTest, BatchingDoesNotChangeTheMaps) {
   std::vector<float> whole(count * 400), batched(count * 400);
   bake::DeviceMapBaker baker(*context, scene, bvh);
   const auto a = baker.bake(st, 100, count, whole);
-  // 3 rows a batch: each row takes 400 floats of maps and 400 entries of the retrace list.
-  const auto b = baker.bake(st, 100, count, batched, 3 * 2 * 400 * sizeof(float));
+  // 3 rows a batch: each row takes 400 floats of maps, 400 entries of the retrace list and the
+  // masks of its 5 x 10 mask tiles (4 x 2 texels), a uvec2 each.
+  const auto b = baker.bake(st, 100, count, batched, 3 * (2 * 400 * sizeof(float) + 5 * 10 * 8));
   EXPECT_EQ(a.batches, 1u);
   EXPECT_EQ(b.batches, 13u);
   EXPECT_EQ(whole, batched);
   EXPECT_TRUE(std::any_of(whole.begin(), whole.end(), [](float y) { return y > 0.0f; }));
 }
 
-// bake_tile_cones: every texel direction of a tile lies inside its cone, and the cones are not
-// much wider than the tiles (an 8 x 8 tile of a 128 x 128 map spans a few degrees).
+// bake_tile_cones: every texel direction of a mask tile lies inside its cone, and the cones are not
+// much wider than the tiles (a 4 x 2 tile of a 128 x 128 map spans a few degrees).
 TEST(BakeTileCones, HoldEveryDirectionOfTheirTile) {
   for (uint32_t r : {20u, 32u, 128u}) {
     const std::vector<gpu::BakeTileCone> cones = bake::bake_tile_cones(r);
-    const uint32_t side = (r + 7) / 8;
-    ASSERT_EQ(cones.size(), size_t(side) * side);
+    const glm::uvec2 side = bake::bake_mask_tiles(r);
+    ASSERT_EQ(side, glm::uvec2((r + SGB_BAKE_MASK_TILE_W - 1) / SGB_BAKE_MASK_TILE_W, (r + SGB_BAKE_MASK_TILE_H - 1) / SGB_BAKE_MASK_TILE_H));
+    ASSERT_EQ(cones.size(), size_t(side.x) * side.y);
     double widest = 0.0;
     for (uint32_t j = 0; j < r; ++j)
       for (uint32_t i = 0; i < r; ++i) {
-        const gpu::BakeTileCone& c = cones[(j / 8) * side + i / 8];
+        const gpu::BakeTileCone& c = cones[(j / SGB_BAKE_MASK_TILE_H) * side.x + i / SGB_BAKE_MASK_TILE_W];
         const glm::vec3 d = gpu::sgb_hemisphere_direction(glm::vec2((float(i) + 0.5f) / float(r), (float(j) + 0.5f) / float(r)));
         const double cos_d = glm::dot(glm::dvec3(d), glm::dvec3(c.axis_cos)) / glm::length(glm::dvec3(d));
         EXPECT_GT(cos_d, double(c.axis_cos.w)) << "R " << r << ", texel " << i << ", " << j;
         widest = std::max(widest, std::acos(double(c.axis_cos.w)));
       }
-    EXPECT_LT(widest, (r == 128 ? 12.0 : 60.0) * 3.14159 / 180.0) << "R " << r;
+    EXPECT_LT(widest, (r == 128 ? 4.0 : 25.0) * 3.14159 / 180.0) << "R " << r;  // measured: 3.0, 16.8 (R 20)
   }
 }
 
 // bake-tile-masks drops only path records that no ray of the tile can meet: for paper-scene
-// vertices, every record whose box (decoded as the shaders decode it) one of a tile's 64 rays
+// vertices, every record whose box (decoded as the shaders decode it) one of a mask tile's 8 rays
 // enters is in the tile's mask. (A dropped record that a ray needed would lose its hits; the maps
 // tests above would then fail too, but only where that record held the nearest surface.)
 TEST_F(BakeMapsTest, TileMasksKeepEveryRecordATilesRaysMeet) {
@@ -133,14 +135,16 @@ TEST_F(BakeMapsTest, TileMasksKeepEveryRecordATilesRaysMeet) {
   Scene origins = scene;
   origins.positions = bake::bake_origins(scene, bake::default_normal_offset(scene));
   const DeviceScene device_scene(executor, origins, bvh);
-  const uint32_t r = 32, first = 1000, count = 64, side = r / 8, tiles = side * side;
+  const uint32_t r = 32, first = 1000, count = 64;
+  const glm::uvec2 side = bake::bake_mask_tiles(r);
+  const uint32_t tiles = side.x * side.y;
   const bake::BakeMapsTableBuffers table_buffers(executor, bvh, origins.positions, r);
   const std::vector<gpu::BvhChild> path_texels = bvh_origin_path_texels(bvh, origins.positions);  // what it uploaded
   gpu::BakeMapsParams mp{};
   mp.first_vertex = first;
   mp.vertex_count = count;
   mp.resolution = r;
-  mp.tiles_per_side = side;
+  mp.tiles_per_side = r / SGB_BAKE_MAPS_TILE;
   mp.distance_scale = bake::default_distance_scale(scene);
   graph::Graph g;
   const passes::SceneBuffers buffers = device_scene.import(g);
@@ -161,8 +165,9 @@ TEST_F(BakeMapsTest, TileMasksKeepEveryRecordATilesRaysMeet) {
         glm::vec3 lo, hi;
         bvh_child_bounds(bvh.header, path_texels[head.lo_xy + k], lo, hi);
         bool met = false;
-        for (uint32_t j = (tile / side) * 8; j < (tile / side) * 8 + 8 && !met; ++j)
-          for (uint32_t i = (tile % side) * 8; i < (tile % side) * 8 + 8 && !met; ++i) {
+        const uint32_t i0 = (tile % side.x) * SGB_BAKE_MASK_TILE_W, j0 = (tile / side.x) * SGB_BAKE_MASK_TILE_H;
+        for (uint32_t j = j0; j < j0 + SGB_BAKE_MASK_TILE_H && !met; ++j)
+          for (uint32_t i = i0; i < i0 + SGB_BAKE_MASK_TILE_W && !met; ++i) {
             const glm::dvec3 d(frame * gpu::sgb_hemisphere_direction(glm::vec2((i + 0.5f) / r, (j + 0.5f) / r)));
             double enter = 0.0, leave = 1e300;
             for (int a = 0; a < 3; ++a) {
