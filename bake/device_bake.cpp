@@ -51,10 +51,14 @@ BakeMapsTableBuffers::BakeMapsTableBuffers(GraphExecutor& executor, const Bvh& b
   const std::vector<gpu::BakeTileCone> cones = bake_tile_cones(resolution);
   cones_ = passes::PersistentBuffer::upload(executor, "bake-tile-cones", cones.data(), cones.size() * sizeof(cones[0]),
                                             VK_FORMAT_R32G32B32A32_SFLOAT);
+  const std::vector<gpu::BvhTriangle> rotated = bvh_rotated_triangles(bvh);
+  rotated_triangles_ = passes::PersistentBuffer::upload(executor, "bake-rotated-triangles", rotated.data(),
+                                                        rotated.size() * sizeof(rotated[0]), VK_FORMAT_R32G32B32A32_SFLOAT);
 }
 
 BakeMapsTables BakeMapsTableBuffers::import(Graph& graph) const {
-  return {paths_->import(graph), paths_->texel_view(), cones_->import(graph), cones_->texel_view()};
+  return {paths_->import(graph),  paths_->texel_view(),  cones_->import(graph),
+          cones_->texel_view(),   rotated_triangles_->import(graph), rotated_triangles_->texel_view()};
 }
 
 BakeMapsOutput add_bake_maps_pass(Graph& g, const passes::SceneBuffers& scene, const BakeMapsTables& tables,
@@ -109,13 +113,13 @@ BakeMapsOutput add_bake_maps_pass(Graph& g, const passes::SceneBuffers& scene, c
   const auto pass = [&](const char* name, bool retrace) {
     g.add_pass(name, [&](PassBuilder& b) {
       b.read(bvh.nodes);  // storage texel buffers, as the other tables
-      b.read(bvh.triangles);
+      b.read(tables.rotated_triangles);
       b.read(scene.vertices);
       b.read(tables.paths);
       b.read(masks);
       maps = retrace ? b.write(maps, Access::StorageReadWrite) : b.write(b.create("distance-maps", BufferDesc{texels * 4, false}));
       list = b.write(list, Access::StorageReadWrite);
-      return [=, m = maps, l = list, tm = masks, node_view = bvh.node_texels, triangle_view = bvh.triangle_texels,
+      return [=, m = maps, l = list, tm = masks, node_view = bvh.node_texels, triangle_view = tables.rotated_triangle_texels,
               vertex_view = scene.vertex_texels, path_view = tables.path_texels](PassContext& ctx) {
         const uint32_t spec[] = {retrace ? 1u : 0u};
         vk::ComputePipeline& pipeline = ctx.pipeline("bake_maps", bindings, sizeof(gpu::BakeMapsParams), spec);

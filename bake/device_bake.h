@@ -17,13 +17,16 @@
 namespace sgb::bake {
 
 // What bake-maps reads besides the scene: the bake origins' paths down the BVH
-// (bvh_origin_path_texels, indexed by scene vertex) and the cones of the map's tiles
-// (bake_tile_cones), each with its uniform texel buffer view.
+// (bvh_origin_path_texels, indexed by scene vertex), the cones of the map's tiles
+// (bake_tile_cones) and the BVH's triangles in their three rotations (bvh_rotated_triangles), each
+// with its texel buffer view.
 struct BakeMapsTables {
   graph::BufferHandle paths;
   VkBufferView path_texels = VK_NULL_HANDLE;  // RGBA32UI
   graph::BufferHandle cones;
   VkBufferView cone_texels = VK_NULL_HANDLE;  // RGBA32F
+  graph::BufferHandle rotated_triangles;
+  VkBufferView rotated_triangle_texels = VK_NULL_HANDLE;  // RGBA32F
 };
 
 // Those tables for one BVH, its bake origins and a map resolution, uploaded once.
@@ -35,7 +38,7 @@ class BakeMapsTableBuffers {
   uint32_t resolution() const { return resolution_; }
 
  private:
-  std::unique_ptr<passes::PersistentBuffer> paths_, cones_;
+  std::unique_ptr<passes::PersistentBuffer> paths_, cones_, rotated_triangles_;
   uint32_t resolution_;
 };
 

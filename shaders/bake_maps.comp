@@ -49,6 +49,7 @@ const uint kDroppedSiblings = 0x80000000u;  // retrace list entry: texel | this 
 
 #define SGB_BVH_GROUP_SIZE SGB_BAKE_MAPS_GROUP
 #define SGB_BVH_ORIGIN_PATHS
+#define SGB_BVH_ROTATED_TRIANGLES  // the triangle table: bvh_rotated_triangles (BakeMapsTables)
 #include "lib/bvh.glsl"
 
 SgbRayQuery texel_ray(int vertex, uint i, uint j) {

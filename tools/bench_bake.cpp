@@ -33,6 +33,14 @@ int main(int argc, char** argv) {
   app.add_option("--repeats", repeats, "runs of each bake; the median is reported")->check(CLI::Range(1u, 100u))->capture_default_str();
   app.add_option("--pca-rows", pca_rows, "rows of the PCA data-pass batch (0: skip that part)")->capture_default_str();
   app.add_option("--pca-block", pca_block, "block vectors of the PCA data pass (N_D + oversampling)")->capture_default_str();
+  BvhBuildOptions bvh_options;
+  app.add_option("--leaf-size", bvh_options.max_leaf_size, "most triangles per BVH leaf of the device bake")
+      ->check(CLI::Range(1u, SGB_BVH_MAX_LEAF))
+      ->capture_default_str();
+  app.add_option("--traversal-cost", bvh_options.traversal_cost,
+                 "SAH cost of a node step against one triangle test, for the device bake's BVH")
+      ->check(CLI::Range(0.05f, 20.0f))
+      ->capture_default_str();
   app.add_option("--dump-maps", dump_maps,
                  "write the device's maps (raw float32, the measured vertices' rows in order) to this file, to compare "
                  "builds bit for bit");
@@ -54,7 +62,7 @@ int main(int argc, char** argv) {
     const uint64_t rays = uint64_t(chunks) * chunk * texels;
 
     vk::Context context(tools::context_options(device));
-    const Bvh bvh = build_bvh(scene.positions, scene.triangles);
+    const Bvh bvh = build_bvh(scene.positions, scene.triangles, bvh_options);
     const EmbreeScene embree(scene.positions, scene.triangles);
     bake::DeviceMapBaker baker(context, scene, bvh);
     bake::MapBakeSettings st;
@@ -112,6 +120,9 @@ int main(int argc, char** argv) {
                loaded.manifest.name, chunks * chunk, total, chunks, chunk, resolution, resolution, rays,
                std::thread::hardware_concurrency() == 1 ? "1 thread" : fmt::format("{} threads", std::thread::hardware_concurrency()),
                context.device_info().name);
+    fmt::print("  device bake's BVH: {} nodes, {} leaves of at most {} triangles, {} references, depth {}, SAH cost {:.2f}\n",
+               bvh.stats.node_count, bvh.stats.leaf_count, bvh_options.max_leaf_size, bvh.stats.triangle_references,
+               bvh.stats.max_depth, bvh.stats.sah_cost);
     const auto line = [&](const char* what, double ms) {
       fmt::print("  {:<34} {:9.1f} ms  {:7.2f} Mrays/s   whole scene ~{:.0f} s\n", what, ms, double(rays) / (ms * 1e3),
                  ms * 1e-3 * double(total) / double(chunks * chunk));

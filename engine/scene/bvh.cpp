@@ -232,6 +232,15 @@ void check_input(std::span<const glm::vec3> positions, std::span<const glm::uvec
 
 }  // namespace
 
+std::vector<gpu::BvhTriangle> bvh_rotated_triangles(const Bvh& bvh) {
+  std::vector<gpu::BvhTriangle> out;
+  out.reserve(bvh.triangles.size() * 3);
+  const auto rotate = [](const glm::vec4& v, int k) { return glm::vec4(v[(k + 1) % 3], v[(k + 2) % 3], v[k], v.w); };
+  for (const gpu::BvhTriangle& t : bvh.triangles)
+    for (int k = 0; k < 3; ++k) out.push_back({rotate(t.v0, k), rotate(t.v1, k), rotate(t.v2, k)});
+  return out;
+}
+
 std::vector<uint32_t> bvh_node_texels(const Bvh& bvh) {
   std::vector<uint32_t> out((sizeof(gpu::BvhHeader) + bvh.nodes.size() * sizeof(gpu::BvhNode)) / 4);
   std::memcpy(out.data(), &bvh.header, sizeof(gpu::BvhHeader));

@@ -41,6 +41,11 @@ struct Bvh {
 // The node texel buffer's contents: the header, then the nodes (shared/bvh.h).
 std::vector<uint32_t> bvh_node_texels(const Bvh& bvh);
 
+// The triangles (leaf order) three times each, for shaders that define SGB_BVH_ROTATED_TRIANGLES
+// (lib/bvh.glsl): entry 3 i + k is triangle i with its vertices' components rotated to the order
+// (k + 1, k + 2, k) mod 3; the id stays in v0.w.
+std::vector<gpu::BvhTriangle> bvh_rotated_triangles(const Bvh& bvh);
+
 // Decodes a child's box on the host exactly as the shaders do (tests).
 void bvh_child_bounds(const gpu::BvhHeader& header, const gpu::BvhChild& child, glm::vec3& lo, glm::vec3& hi);
 

@@ -49,6 +49,7 @@ struct SgbRayQuery {
   ivec3 axes;     // kx, ky, kz of the watertight test (kz: the direction's largest axis)
   vec3 shear;     // Sx, Sy, Sz
   float t_min;
+  vec3 rotated_origin;  // (origin[kx], origin[ky], origin[kz]): SGB_BVH_ROTATED_TRIANGLES
 };
 
 SgbRayQuery sgb_make_ray_query(vec3 origin, vec3 direction, float t_min) {
@@ -61,8 +62,14 @@ SgbRayQuery sgb_make_ray_query(vec3 origin, vec3 direction, float t_min) {
   int kz = a.x > a.y ? (a.x > a.z ? 0 : 2) : (a.y > a.z ? 1 : 2);
   int kx = kz == 2 ? 0 : kz + 1;
   int ky = kx == 2 ? 0 : kx + 1;
-  if (direction[kz] < 0.0) { int tmp = kx; kx = ky; ky = tmp; }  // keep the winding
+#ifndef SGB_BVH_ROTATED_TRIANGLES
+  // Keep the winding. Both faces count, so the results do not depend on it: swapping kx and ky
+  // negates u, v, w, det and t_scaled exactly and leaves t and the barycentrics as they are. The
+  // rotated triangles (below) store the three cyclic rotations only.
+  if (direction[kz] < 0.0) { int tmp = kx; kx = ky; ky = tmp; }
+#endif
   q.axes = ivec3(kx, ky, kz);
+  q.rotated_origin = vec3(origin[kx], origin[ky], origin[kz]);
   q.shear = vec3(direction[kx] / direction[kz], direction[ky] / direction[kz], 1.0 / direction[kz]);
   return q;
 }
@@ -85,17 +92,15 @@ vec3 sgb_offset_ray_origin(vec3 p, vec3 ng) {
 
 // Woop et al.'s test. On a hit closer than t_max, updates t_max and returns the barycentrics of
 // v1 and v2 in uv (Embree's u, v).
-bool sgb_ray_triangle(SgbRayQuery q, vec3 v0, vec3 v1, vec3 v2, inout float t_max, out vec2 uv) {
-  precise vec3 a = v0 - q.origin;
-  precise vec3 b = v1 - q.origin;
-  precise vec3 c = v2 - q.origin;
-  int kx = q.axes.x, ky = q.axes.y, kz = q.axes.z;
-  precise float ax = a[kx] - q.shear.x * a[kz];
-  precise float ay = a[ky] - q.shear.y * a[kz];
-  precise float bx = b[kx] - q.shear.x * b[kz];
-  precise float by = b[ky] - q.shear.y * b[kz];
-  precise float cx = c[kx] - q.shear.x * c[kz];
-  precise float cy = c[ky] - q.shear.y * c[kz];
+// The test after the translation: a, b, c are the vertices minus the origin with the components
+// already in the order (kx, ky, kz).
+bool sgb_ray_sheared_triangle(SgbRayQuery q, vec3 a, vec3 b, vec3 c, inout float t_max, out vec2 uv) {
+  precise float ax = a.x - q.shear.x * a.z;
+  precise float ay = a.y - q.shear.y * a.z;
+  precise float bx = b.x - q.shear.x * b.z;
+  precise float by = b.y - q.shear.y * b.z;
+  precise float cx = c.x - q.shear.x * c.z;
+  precise float cy = c.y - q.shear.y * c.z;
   precise float u = cx * by - cy * bx;
   precise float v = ax * cy - ay * cx;
   precise float w = bx * ay - by * ax;
@@ -103,9 +108,9 @@ bool sgb_ray_triangle(SgbRayQuery q, vec3 v0, vec3 v1, vec3 v2, inout float t_ma
   if ((u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0)) return false;
   float det = u + v + w;
   if (det == 0.0) return false;
-  float az = q.shear.z * a[kz];
-  float bz = q.shear.z * b[kz];
-  float cz = q.shear.z * c[kz];
+  float az = q.shear.z * a.z;
+  float bz = q.shear.z * b.z;
+  float cz = q.shear.z * c.z;
   float t_scaled = u * az + v * bz + w * cz;
   float inv_det = 1.0 / det;
   float t = t_scaled * inv_det;
@@ -113,6 +118,27 @@ bool sgb_ray_triangle(SgbRayQuery q, vec3 v0, vec3 v1, vec3 v2, inout float t_ma
   t_max = t;
   uv = vec2(v, w) * inv_det;
   return true;
+}
+
+bool sgb_ray_triangle(SgbRayQuery q, vec3 v0, vec3 v1, vec3 v2, inout float t_max, out vec2 uv) {
+  precise vec3 a = v0 - q.origin;
+  precise vec3 b = v1 - q.origin;
+  precise vec3 c = v2 - q.origin;
+  int kx = q.axes.x, ky = q.axes.y, kz = q.axes.z;
+  return sgb_ray_sheared_triangle(q, vec3(a[kx], a[ky], a[kz]), vec3(b[kx], b[ky], b[kz]), vec3(c[kx], c[ky], c[kz]),
+                                  t_max, uv);
+}
+
+// With SGB_BVH_ROTATED_TRIANGLES the triangle table holds every triangle three times
+// (bvh_rotated_triangle_texels, engine/scene/bvh.h): rotation k has its vertices' components in
+// the order (k + 1, k + 2, k) mod 3, which is (kx, ky, kz) for rays whose largest direction axis
+// is k. The test then picks no components per lane (18 selects a triangle on lavapipe) and
+// gives bit for bit the same t and barycentrics.
+bool sgb_ray_rotated_triangle(SgbRayQuery q, vec3 v0, vec3 v1, vec3 v2, inout float t_max, out vec2 uv) {
+  precise vec3 a = v0 - q.rotated_origin;
+  precise vec3 b = v1 - q.rotated_origin;
+  precise vec3 c = v2 - q.rotated_origin;
+  return sgb_ray_sheared_triangle(q, a, b, c, t_max, uv);
 }
 
 // min and max as selects: GLSL's min and max return the operand that is not NaN, which lavapipe
@@ -159,6 +185,13 @@ bool sgb_ray_child_box(SgbRayQuery q, SgbBvhGrid g, uvec4 c, float t_max, out fl
 
 BvhTriangle sgb_bvh_triangle(uint i) {
   int b = int(i) * 3;
+  return BvhTriangle(SGB_BVH_TRIANGLE_TEXEL(b), SGB_BVH_TRIANGLE_TEXEL(b + 1),
+                     SGB_BVH_TRIANGLE_TEXEL(b + 2));
+}
+
+// Triangle i in rotation k (SGB_BVH_ROTATED_TRIANGLES): texels 3 (3 i + k) to 3 (3 i + k) + 2.
+BvhTriangle sgb_bvh_rotated_triangle(uint i, int k) {
+  int b = (int(i) * 3 + k) * 3;
   return BvhTriangle(SGB_BVH_TRIANGLE_TEXEL(b), SGB_BVH_TRIANGLE_TEXEL(b + 1),
                      SGB_BVH_TRIANGLE_TEXEL(b + 2));
 }
@@ -385,10 +418,16 @@ uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint igno
   while (true) {
     // One triangle of the pending leaf.
     if (w.leaf_first < w.leaf_end) {
+#ifdef SGB_BVH_ROTATED_TRIANGLES
+      BvhTriangle tri = sgb_bvh_rotated_triangle(w.leaf_first, q.axes.z);
+#define SGB_BVH_TRIANGLE_TEST sgb_ray_rotated_triangle
+#else
       BvhTriangle tri = sgb_bvh_triangle(w.leaf_first);
+#define SGB_BVH_TRIANGLE_TEST sgb_ray_triangle
+#endif
       uint id = floatBitsToUint(tri.v0.w);
       vec2 uv;
-      if (id != ignore_triangle && sgb_ray_triangle(q, tri.v0.xyz, tri.v1.xyz, tri.v2.xyz, t_max, uv)) {
+      if (id != ignore_triangle && SGB_BVH_TRIANGLE_TEST(q, tri.v0.xyz, tri.v1.xyz, tri.v2.xyz, t_max, uv)) {
         hit_triangle = id;
         hit_uv = uv;
       }

@@ -687,5 +687,30 @@ TEST(BvhQuantization, DecodedBoxesNeverShrinkAtALargeOffset) {
   }
 }
 
+// bvh_rotated_triangles: triangle i three times, rotation k with the components in the order
+// (k + 1, k + 2, k) mod 3 (the watertight test's kx, ky, kz for a ray whose largest direction axis
+// is k), the id in v0.w of each, and the order of the leaves kept.
+TEST(BvhRotatedTriangles, HoldEachTriangleInTheThreeCyclicOrders) {
+  const Scene& s = paper_scene();
+  const Bvh bvh = build_bvh(s.positions, s.triangles);
+  const std::vector<gpu::BvhTriangle> rotated = bvh_rotated_triangles(bvh);
+  ASSERT_EQ(rotated.size(), 3 * bvh.triangles.size());
+  for (size_t i = 0; i < bvh.triangles.size(); ++i) {
+    const gpu::BvhTriangle& t = bvh.triangles[i];
+    for (int k = 0; k < 3; ++k) {
+      const gpu::BvhTriangle& r = rotated[3 * i + size_t(k)];
+      const int kx = (k + 1) % 3, ky = (k + 2) % 3;
+      const glm::vec4* from[3] = {&t.v0, &t.v1, &t.v2};
+      const glm::vec4* to[3] = {&r.v0, &r.v1, &r.v2};
+      for (int v = 0; v < 3; ++v) {
+        ASSERT_EQ((*to[v]).x, (*from[v])[kx]) << "triangle " << i << ", rotation " << k << ", vertex " << v;
+        ASSERT_EQ((*to[v]).y, (*from[v])[ky]) << "triangle " << i << ", rotation " << k << ", vertex " << v;
+        ASSERT_EQ((*to[v]).z, (*from[v])[k]) << "triangle " << i << ", rotation " << k << ", vertex " << v;
+      }
+      ASSERT_EQ(std::bit_cast<uint32_t>(r.v0.w), std::bit_cast<uint32_t>(t.v0.w)) << "triangle " << i << ": the id";
+    }
+  }
+}
+
 }  // namespace
 }  // namespace sgb
