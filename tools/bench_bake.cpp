@@ -41,6 +41,8 @@ int main(int argc, char** argv) {
                  "SAH cost of a node step against one triangle test, for the device bake's BVH")
       ->check(CLI::Range(0.05f, 20.0f))
       ->capture_default_str();
+  bool no_embree = false;
+  app.add_flag("--no-embree", no_embree, "skip the Embree bakes and the agreement check (the device's work alone, for profilers)");
   app.add_option("--dump-maps", dump_maps,
                  "write the device's maps (raw float32, the measured vertices' rows in order) to this file, to compare "
                  "builds bit for bit");
@@ -97,6 +99,7 @@ int main(int argc, char** argv) {
       }));
       device_gpu.push_back(gpu_ms);
       for (bool p : {true, false}) {
+        if (no_embree) break;
         st.embree_packets = p;
         (p ? packets : singles).push_back(wall([&] {
           for (uint32_t c = 0; c < chunks; ++c)
@@ -108,7 +111,7 @@ int main(int argc, char** argv) {
     if (!dump_maps.empty()) tools::write_file_atomically(dump_maps, gpu_maps.data(), gpu_maps.size() * sizeof(float), "--dump-maps");
     uint32_t disagree = 0, within = 0, hits = 0;
     const float scale = bake::default_distance_scale(scene);
-    for (size_t x = 0; x < gpu_maps.size(); ++x) {
+    for (size_t x = 0; x < (no_embree ? 0 : gpu_maps.size()); ++x) {
       if ((gpu_maps[x] == 0.0f) != (cpu_maps[x] == 0.0f)) ++disagree;
       else if (cpu_maps[x] > 0.0f) {
         ++hits;
@@ -129,13 +132,16 @@ int main(int argc, char** argv) {
     };
     line("bake-maps (device, GPU time)", median(device_gpu));
     line("bake-maps (device, wall)", median(device_wall));
-    line("Embree rtcIntersect8 (CPU)", median(packets));
-    line("Embree rtcIntersect1 (CPU)", median(singles));
-    fmt::print("  device / best Embree: {:.2f}x the time\n", median(device_wall) / std::min(median(packets), median(singles)));
+    if (!no_embree) {
+      line("Embree rtcIntersect8 (CPU)", median(packets));
+      line("Embree rtcIntersect1 (CPU)", median(singles));
+      fmt::print("  device / best Embree: {:.2f}x the time\n", median(device_wall) / std::min(median(packets), median(singles)));
+    }
     fmt::print("  rays retraced after a register-stack overflow (bake-maps-retrace): {} ({:.3f}%) in {:.1f} ms (first repeat)\n",
                retraced, 100.0 * double(retraced) / double(rays), retrace_ms);
-    fmt::print("  agreement: {} hit/miss disagreements, {:.4f}% of hits within 1%\n", disagree,
-               hits ? 100.0 * within / hits : 100.0);
+    if (!no_embree)
+      fmt::print("  agreement: {} hit/miss disagreements, {:.4f}% of hits within 1%\n", disagree,
+                 hits ? 100.0 * within / hits : 100.0);
     rusage usage{};
     getrusage(RUSAGE_SELF, &usage);
     const vk::MemoryStats mem = baker.memory();
