@@ -29,12 +29,12 @@
 #define SGB_BAKE_TILE_MASKS_BINDING_NODES 0     // uniform texel buffer (BVH nodes: the header's grid)
 #define SGB_BAKE_TILE_MASKS_BINDING_VERTICES 1  // uniform texel buffer (RGBA32F): SceneVertex texels
 #define SGB_BAKE_TILE_MASKS_BINDING_PATHS 2     // uniform texel buffer (RGBA32UI): the origins' paths
-#define SGB_BAKE_TILE_MASKS_BINDING_CONES 3     // uniform texel buffer (RGBA32F): BakeTileCone per tile
+#define SGB_BAKE_TILE_MASKS_BINDING_CONES 3     // uniform texel buffer (RGBA32F): BakeTileCone per mask tile
 #define SGB_BAKE_TILE_MASKS_BINDING_MASKS 4     // storage buffer of uvec2, written
 #define SGB_BAKE_MAPS_BINDING_MASKS 6           // bake-maps: the masks, read
 
 SGB_GPU_BEGIN
-// The cone holding every direction of a tile of the map, in the vertex frame: axis, and the cosine
+// The cone holding every direction of a mask tile of the map, in the vertex frame: axis, and the cosine
 // of its half-angle (with a margin for rounding).
 struct BakeTileCone {
   vec4 axis_cos;
