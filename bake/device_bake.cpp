@@ -16,7 +16,7 @@ namespace sgb::bake {
 using namespace graph;
 
 glm::uvec2 bake_mask_tiles(uint32_t r) {
-  return {(r + SGB_BAKE_MASK_TILE_W - 1) / SGB_BAKE_MASK_TILE_W, (r + SGB_BAKE_MASK_TILE_H - 1) / SGB_BAKE_MASK_TILE_H};
+  return {SGB_BAKE_MASK_TILES_X(r), SGB_BAKE_MASK_TILES_Y(r)};
 }
 
 std::vector<gpu::BakeTileCone> bake_tile_cones(uint32_t r) {

@@ -62,8 +62,8 @@ SgbRayQuery texel_ray(int vertex, uint i, uint j) {
 
 // The path records that texel (i, j)'s mask tile may meet (bake-tile-masks).
 uvec2 tile_mask(uint row, uint i, uint j) {
-  uint tiles_x = (params.resolution + SGB_BAKE_MASK_TILE_W - 1u) / SGB_BAKE_MASK_TILE_W;
-  uint tiles = tiles_x * ((params.resolution + SGB_BAKE_MASK_TILE_H - 1u) / SGB_BAKE_MASK_TILE_H);
+  uint tiles_x = SGB_BAKE_MASK_TILES_X(params.resolution);
+  uint tiles = tiles_x * SGB_BAKE_MASK_TILES_Y(params.resolution);
   return tile_masks[row * tiles + (j / SGB_BAKE_MASK_TILE_H) * tiles_x + i / SGB_BAKE_MASK_TILE_W];
 }
 

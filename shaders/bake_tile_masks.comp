@@ -1,12 +1,12 @@
 #version 460
 // bake-tile-masks: for each mask tile of each vertex's map (the 4 x 2 rays of one SIMD vector of
 // bake-maps on lavapipe: shared/bake_maps.h), which of the vertex's origin-path records
-// (shared/bvh.h) any of the tile's rays may hit. The
-// tile's directions lie in a cone (its axis and half-angle, from the host: BakeTileCone); a record
-// whose box that cone misses is skipped by all 64 rays, which would each have box-tested it
-// (sgb_bvh_start_on_path). On the paper scene a vertex's path has 15.6 records, a tile's rays hit
-// 4.2 of them and the cone keeps 7.3 (host simulation). Both tests are conservative: a record is
-// dropped only when no ray of the cone can meet its box.
+// (shared/bvh.h) any of the tile's rays may hit. The tile's directions lie in a cone (its axis and
+// half-angle, from the host: BakeTileCone); a record whose box that cone misses is skipped by all
+// of the tile's rays, which would each have box-tested it (sgb_bvh_start_on_path). On paper-scene
+// vertices at R 128 a path has 12.7 records, a tile's rays meet 2.8 of them and the cone keeps 6.3
+// (BakeMapsTest.TileMasksKeepEveryRecordATilesRaysMeet at R 128). Both tests are conservative: a
+// record is dropped only when no ray of the cone can meet its box.
 #extension GL_GOOGLE_include_directive : require
 
 #include "shared/bake_maps.h"
@@ -46,8 +46,7 @@ bool cone_meets_box(vec3 o, vec3 axis, float cos_h, float sin_h, vec3 lo, vec3 h
 }
 
 void main() {
-  uint tiles_x = (params.resolution + SGB_BAKE_MASK_TILE_W - 1u) / SGB_BAKE_MASK_TILE_W;
-  uint tiles = tiles_x * ((params.resolution + SGB_BAKE_MASK_TILE_H - 1u) / SGB_BAKE_MASK_TILE_H);
+  uint tiles = SGB_BAKE_MASK_TILES_X(params.resolution) * SGB_BAKE_MASK_TILES_Y(params.resolution);
   uint tile = gl_GlobalInvocationID.x;
   uint row = gl_WorkGroupID.y;
   if (tile >= tiles || row >= params.vertex_count) return;

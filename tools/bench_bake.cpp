@@ -99,7 +99,7 @@ int main(int argc, char** argv) {
       }));
       device_gpu.push_back(gpu_ms);
       for (bool p : {true, false}) {
-        if (no_embree) break;
+        if (no_embree) break;  // the Embree bakes are the comparison; skipped, nothing else changes
         st.embree_packets = p;
         (p ? packets : singles).push_back(wall([&] {
           for (uint32_t c = 0; c < chunks; ++c)

@@ -183,17 +183,25 @@ bool sgb_ray_child_box(SgbRayQuery q, SgbBvhGrid g, uvec4 c, float t_max, out fl
   return enter <= leave;
 }
 
-BvhTriangle sgb_bvh_triangle(uint i) {
+// Triangle i (leaf order) as the ray's test wants it: texels 3 i to 3 i + 2, or with
+// SGB_BVH_ROTATED_TRIANGLES its rotation kz, texels 3 (3 i + kz) to 3 (3 i + kz) + 2.
+BvhTriangle sgb_bvh_triangle(SgbRayQuery q, uint i) {
+#ifdef SGB_BVH_ROTATED_TRIANGLES
+  int b = (int(i) * 3 + q.axes.z) * 3;
+#else
   int b = int(i) * 3;
+#endif
   return BvhTriangle(SGB_BVH_TRIANGLE_TEXEL(b), SGB_BVH_TRIANGLE_TEXEL(b + 1),
                      SGB_BVH_TRIANGLE_TEXEL(b + 2));
 }
 
-// Triangle i in rotation k (SGB_BVH_ROTATED_TRIANGLES): texels 3 (3 i + k) to 3 (3 i + k) + 2.
-BvhTriangle sgb_bvh_rotated_triangle(uint i, int k) {
-  int b = (int(i) * 3 + k) * 3;
-  return BvhTriangle(SGB_BVH_TRIANGLE_TEXEL(b), SGB_BVH_TRIANGLE_TEXEL(b + 1),
-                     SGB_BVH_TRIANGLE_TEXEL(b + 2));
+// The watertight test on a triangle from sgb_bvh_triangle.
+bool sgb_bvh_ray_triangle(SgbRayQuery q, BvhTriangle tri, inout float t_max, out vec2 uv) {
+#ifdef SGB_BVH_ROTATED_TRIANGLES
+  return sgb_ray_rotated_triangle(q, tri.v0.xyz, tri.v1.xyz, tri.v2.xyz, t_max, uv);
+#else
+  return sgb_ray_triangle(q, tri.v0.xyz, tri.v1.xyz, tri.v2.xyz, t_max, uv);
+#endif
 }
 
 // The traversal's state between steps. The stack: with full_stack false it lives in registers
@@ -418,16 +426,10 @@ uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint igno
   while (true) {
     // One triangle of the pending leaf.
     if (w.leaf_first < w.leaf_end) {
-#ifdef SGB_BVH_ROTATED_TRIANGLES
-      BvhTriangle tri = sgb_bvh_rotated_triangle(w.leaf_first, q.axes.z);
-#define SGB_BVH_TRIANGLE_TEST sgb_ray_rotated_triangle
-#else
-      BvhTriangle tri = sgb_bvh_triangle(w.leaf_first);
-#define SGB_BVH_TRIANGLE_TEST sgb_ray_triangle
-#endif
+      BvhTriangle tri = sgb_bvh_triangle(q, w.leaf_first);
       uint id = floatBitsToUint(tri.v0.w);
       vec2 uv;
-      if (id != ignore_triangle && SGB_BVH_TRIANGLE_TEST(q, tri.v0.xyz, tri.v1.xyz, tri.v2.xyz, t_max, uv)) {
+      if (id != ignore_triangle && sgb_bvh_ray_triangle(q, tri, t_max, uv)) {
         hit_triangle = id;
         hit_uv = uv;
       }

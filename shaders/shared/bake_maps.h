@@ -2,8 +2,9 @@
 #define SGB_SHARED_BAKE_MAPS_H
 // Layout of the "bake-maps" kernel (shaders/bake_maps.comp): for each vertex of a batch, one ray
 // per texel of its R x R equal-area hemisphere map (shared/hemisphere.h), written as encoded
-// distances. The vertex buffer's positions are the ray origins (bake/cpu_bake.h, bake_origins). A work group traces an 8 x 8 tile of one vertex's map: 64 rays from one point into
-// neighbouring directions, the most coherent rays a bake has.
+// distances. The vertex buffer's positions are the ray origins (bake/cpu_bake.h, bake_origins). A
+// work group traces an 8 x 8 tile of one vertex's map: 64 rays from one point into neighbouring
+// directions, the most coherent rays a bake has.
 #include "shared/bvh.h"
 #include "shared/gbuffer.h"
 
@@ -25,6 +26,8 @@
 // groups of 64 mask tiles of one row.
 #define SGB_BAKE_MASK_TILE_W 4
 #define SGB_BAKE_MASK_TILE_H 2
+#define SGB_BAKE_MASK_TILES_X(r) (((r) + SGB_BAKE_MASK_TILE_W - 1u) / SGB_BAKE_MASK_TILE_W)  // across an R x R map
+#define SGB_BAKE_MASK_TILES_Y(r) (((r) + SGB_BAKE_MASK_TILE_H - 1u) / SGB_BAKE_MASK_TILE_H)  // down it
 #define SGB_BAKE_TILE_MASKS_GROUP 64
 #define SGB_BAKE_TILE_MASKS_BINDING_NODES 0     // uniform texel buffer (BVH nodes: the header's grid)
 #define SGB_BAKE_TILE_MASKS_BINDING_VERTICES 1  // uniform texel buffer (RGBA32F): SceneVertex texels
