@@ -1,15 +1,20 @@
 // bench_bake: the bake's stages on the device against the Embree CPU bake of the same maps, in the
-// same run (issue 5's benchmark). So far the distance-map stage: rays per second of the compute
-// bake ("bake-maps" on the device), of Embree with 8-ray packets and with single rays, their
-// agreement, and the time the whole scene would take at that rate.
+// same run (issue 5's benchmark). By default the distance-map stage on a sample of vertices: rays
+// per second of the compute bake ("bake-maps" on the device), of Embree with 8-ray packets and with
+// single rays, their agreement, and the time the whole scene would take at that rate. With --whole,
+// the whole bake both ways (run_bake: maps, PCA, coefficients, visibility, statistics), each in a
+// child process of its own so that each bake's peak host memory is its own.
 #include <fmt/format.h>
 #include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <thread>
 
+#include "bake/bake_service.h"
 #include "bake/cpu_bake.h"
 #include "bake/device_bake.h"
 #include "bake/device_pca.h"
@@ -20,6 +25,121 @@
 #include "tool_common.h"
 
 using namespace sgb;
+
+namespace {
+
+// One whole bake's numbers, sent from the child process that ran it.
+struct WholeBake {
+  int ok = 0;
+  int input_error = 0;  // the child's failure was an InputError (bad manifest, scene or settings)
+  char error[1024] = {};
+  bake::BakeTimes times;
+  uint64_t device_peak_bytes = 0;
+  uint64_t rays = 0;
+  uint32_t pca_iterations = 0;
+  double explained_variance = 0.0;
+  double host_peak_mib = 0.0;  // the child's peak resident set (wait4)
+};
+
+// Runs the whole bake of the manifest (no cache) in a child process: the compute bake on `device`,
+// or the Embree bake. Throws when the child fails, with its message.
+WholeBake run_whole_bake(const std::string& scene_path, const tools::DeviceFlags& device, bool compute,
+                         uint32_t resolution) {
+  int fds[2];
+  if (pipe(fds) != 0) throw Error("bench_bake --whole: pipe() failed");
+  std::fflush(stdout);
+  const pid_t pid = fork();
+  if (pid < 0) throw Error("bench_bake --whole: fork() failed");
+  if (pid == 0) {
+    close(fds[0]);
+    WholeBake r;
+    try {
+      tools::LoadedScene loaded = tools::load_scene_and_environment(scene_path, 0, 0);
+      if (!loaded.scene) throw InputError(fmt::format("{}: the manifest names no glTF scene; a bake needs geometry", scene_path));
+      std::unique_ptr<vk::Context> context;
+      if (compute) context = std::make_unique<vk::Context>(tools::context_options(device));
+      bake::BakeSettings settings;
+      settings.maps.resolution = resolution;
+      settings.use_device = compute;
+      const bake::BakeOutputs out = bake::run_bake(*loaded.scene, context.get(), settings, nullptr, nullptr);
+      r.times = out.times;
+      r.device_peak_bytes = out.device_peak_bytes;
+      r.rays = out.rays;
+      r.pca_iterations = out.pca_iterations;
+      r.explained_variance = out.explained_variance;
+      r.ok = 1;
+    } catch (const InputError& e) {
+      r.input_error = 1;
+      std::snprintf(r.error, sizeof(r.error), "%s", e.what());
+    } catch (const std::exception& e) {
+      std::snprintf(r.error, sizeof(r.error), "%s", e.what());
+    }
+    const ssize_t n = write(fds[1], &r, sizeof(r));
+    _exit(n == ssize_t(sizeof(r)) && r.ok ? 0 : 1);
+  }
+  close(fds[1]);
+  WholeBake r;
+  size_t got = 0;
+  while (got < sizeof(r)) {
+    const ssize_t n = read(fds[0], reinterpret_cast<char*>(&r) + got, sizeof(r) - got);
+    if (n <= 0) break;
+    got += size_t(n);
+  }
+  close(fds[0]);
+  int status = 0;
+  rusage usage{};
+  wait4(pid, &status, 0, &usage);
+  if (got != sizeof(r)) throw Error(fmt::format("bench_bake --whole: the {} bake's process ended without a result (status {})",
+                                                compute ? "compute" : "Embree", status));
+  if (!r.ok && r.input_error) throw InputError(r.error);
+  if (!r.ok) throw Error(fmt::format("bench_bake --whole: the {} bake failed: {}", compute ? "compute" : "Embree", r.error));
+  r.host_peak_mib = double(usage.ru_maxrss) / 1024.0;
+  return r;
+}
+
+// --whole: `pairs` pairs of whole bakes, the compute bake first in even pairs, Embree first in odd
+// ones. Per bake: its stages, peak memory; per pair: the compute bake's time over the Embree
+// bake's, as measured and with both PCA stages set to the pair's mean (the PCA is the same host code
+// on the same-sized data in both bakes; its time varies between runs by more than the maps differ).
+int run_whole(const std::string& scene_path, const tools::DeviceFlags& device, uint32_t resolution, uint32_t pairs) {
+  const bake::BakeSettings defaults;
+  const uint32_t rv = defaults.visibility_resolution > 0 ? defaults.visibility_resolution : std::min(32u, resolution);
+  fmt::print("bench_bake --whole: scene {}, {}x{} maps, N_D {}, {}x{} visibility (the bake's defaults), {} pair(s), no cache\n",
+             scene_path, resolution, resolution, defaults.terms, rv, rv, pairs);
+  fmt::print("  {:<5} {:<8} {:>9} {:>9} {:>7} {:>7} {:>7} {:>9} {:>7} {:>10} {:>10}\n", "pair", "bake", "maps s", "PCA s",
+             "coef s", "vis s", "stats s", "total s", "Mray/s", "host MiB", "device MiB");
+  std::vector<double> raw, evened;
+  for (uint32_t p = 0; p < pairs; ++p) {
+    WholeBake c, e;
+    for (int k = 0; k < 2; ++k) {
+      const bool compute = (k == 0) == (p % 2 == 0);
+      WholeBake& r = compute ? c : e;
+      r = run_whole_bake(scene_path, device, compute, resolution);
+      const bake::BakeTimes& t = r.times;
+      fmt::print("  {:<5} {:<8} {:9.1f} {:9.1f} {:7.1f} {:7.1f} {:7.1f} {:9.1f} {:7.2f} {:10.0f} {:10.0f}\n", p + 1,
+                 compute ? "compute" : "Embree", t.maps_ms * 1e-3, t.pca_ms * 1e-3, t.coefficients_ms * 1e-3,
+                 t.visibility_ms * 1e-3, t.statistics_ms * 1e-3, t.total_ms * 1e-3, double(r.rays) / (t.maps_ms * 1e3),
+                 r.host_peak_mib, double(r.device_peak_bytes) / (1 << 20));
+    }
+    const double mean_pca = 0.5 * (c.times.pca_ms + e.times.pca_ms);
+    raw.push_back(c.times.total_ms / e.times.total_ms);
+    evened.push_back((c.times.total_ms - c.times.pca_ms + mean_pca) / (e.times.total_ms - e.times.pca_ms + mean_pca));
+    fmt::print("  pair {}: compute / Embree {:.3f}x, {:.3f}x with the PCA evened ({} first; PCA {} and {} iterations, explained variance {:.6f} and {:.6f})\n",
+               p + 1, raw.back(), evened.back(), p % 2 == 0 ? "compute" : "Embree", c.pca_iterations, e.pca_iterations,
+               c.explained_variance, e.explained_variance);
+  }
+  if (pairs > 1) {
+    const auto mean = [](const std::vector<double>& v) {
+      double s = 0.0;
+      for (double x : v) s += x;
+      return s / double(v.size());
+    };
+    fmt::print("  mean of {} pairs: {:.3f}x, {:.3f}x with the PCA evened\n", pairs, mean(raw), mean(evened));
+  }
+  return 0;
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"sgbounce benchmark: the bake's compute stages against the Embree CPU bake", "bench_bake"};
@@ -43,12 +163,18 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   bool no_embree = false;
   app.add_flag("--no-embree", no_embree, "skip the Embree bakes and the agreement check (the device's work alone, for profilers)");
+  bool whole = false;
+  app.add_flag("--whole", whole,
+               "the whole bake (maps, PCA, coefficients, visibility) both ways, without a cache, each in a child process: "
+               "per-stage times, peak host and device memory, the time ratio; --repeats pairs (default 1), alternating which "
+               "bake goes first (minutes per pair on lavapipe)");
   app.add_option("--dump-maps", dump_maps,
                  "write the device's maps (raw float32, the measured vertices' rows in order) to this file, to compare "
                  "builds bit for bit");
   tools::add_device_flags(app, device);
   app.set_version_flag("--version", SGB_VERSION);
   return tools::run(app, argc, argv, [&]() -> int {
+    if (whole) return run_whole(scene_path, device, resolution, app.count("--repeats") ? repeats : 1);
     tools::LoadedScene loaded = tools::load_scene_and_environment(scene_path, 0, 0);
     if (!loaded.scene) throw InputError(fmt::format("{}: the manifest names no glTF scene; a bake needs geometry", scene_path));
     const Scene& scene = *loaded.scene;

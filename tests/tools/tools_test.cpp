@@ -766,6 +766,23 @@ TEST(BakeTool, MaxErrorChoosesTheTerms) {
   EXPECT_TRUE(contains(r.output, "residual ratio 0.")) << r.output;
 }
 
+// bench_bake --whole, issue 5's benchmark: both whole bakes, each in its own process, their stages,
+// memory and ratios (the numbers themselves belong to the benchmark, not to a test).
+TEST(BenchBakeTool, WholeRunsBothBakesAndReportsTheirStagesAndRatio) {
+  const std::string bench = SGB_BENCH_BAKE_EXE;
+  ToolRun r = run(bench + " --whole --scene " + std::string(SGB_SCENES_DIR) + "/bunny.json --resolution 8");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const char* s : {"8x8 maps, N_D 48, 8x8 visibility", "1 pair(s)", "maps s", "host MiB", "device MiB",
+                        "pair 1: compute / Embree", "with the PCA evened (compute first"})
+    EXPECT_TRUE(contains(r.output, s)) << s << "\n" << r.output;
+  EXPECT_TRUE(contains(r.output, "  1     compute ")) << r.output;
+  EXPECT_TRUE(contains(r.output, "  1     Embree ")) << r.output;
+  // The child's bad input reaches the parent as an input error (exit code 2), naming the file.
+  ToolRun bad = run(bench + " --whole --scene " + bake_dir("bench") + "/no_such.json --resolution 8");
+  EXPECT_EQ(bad.exit_code, 2) << bad.output;
+  EXPECT_TRUE(contains(bad.output, "no_such.json")) << bad.output;
+}
+
 TEST(BakeTool, BadInputExitsWith2AndWritesNothing) {
   const std::string dir = bake_dir("bad");
   const std::string scene = " --scene " + std::string(SGB_SCENES_DIR) + "/bunny.json";
