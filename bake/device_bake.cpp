@@ -48,12 +48,17 @@ BakeMapsTableBuffers::BakeMapsTableBuffers(GraphExecutor& executor, const Bvh& b
   const std::vector<gpu::BvhChild> paths = bvh_origin_path_texels(bvh, origins);
   paths_ = passes::PersistentBuffer::upload(executor, "bake-origin-paths", paths.data(), paths.size() * sizeof(paths[0]),
                                             VK_FORMAT_R32G32B32A32_UINT);
-  const std::vector<gpu::BakeTileCone> cones = bake_tile_cones(resolution);
-  cones_ = passes::PersistentBuffer::upload(executor, "bake-tile-cones", cones.data(), cones.size() * sizeof(cones[0]),
-                                            VK_FORMAT_R32G32B32A32_SFLOAT);
+  set_resolution(executor, resolution);
   const std::vector<gpu::BvhTriangle> rotated = bvh_rotated_triangles(bvh);
   rotated_triangles_ = passes::PersistentBuffer::upload(executor, "bake-rotated-triangles", rotated.data(),
                                                         rotated.size() * sizeof(rotated[0]), VK_FORMAT_R32G32B32A32_SFLOAT);
+}
+
+void BakeMapsTableBuffers::set_resolution(GraphExecutor& executor, uint32_t resolution) {
+  const std::vector<gpu::BakeTileCone> cones = bake_tile_cones(resolution);
+  cones_ = passes::PersistentBuffer::upload(executor, "bake-tile-cones", cones.data(), cones.size() * sizeof(cones[0]),
+                                            VK_FORMAT_R32G32B32A32_SFLOAT);
+  resolution_ = resolution;
 }
 
 BakeMapsTables BakeMapsTableBuffers::import(Graph& graph) const {
@@ -200,7 +205,10 @@ DeviceMapBaker::Result DeviceMapBaker::bake(const MapBakeSettings& st, uint32_t 
     tables_.reset();
     origins_offset_ = offset;
   }
-  if (!tables_ || tables_->resolution() != r) tables_ = std::make_unique<BakeMapsTableBuffers>(executor_, bvh_, origins_, r);
+  if (!tables_)
+    tables_ = std::make_unique<BakeMapsTableBuffers>(executor_, bvh_, origins_, r);
+  else if (tables_->resolution() != r)
+    tables_->set_resolution(executor_, r);
   for (uint32_t done = 0; done < count; done += batch) {
     params.first_vertex = first + done;
     params.vertex_count = std::min(batch, count - done);

@@ -36,6 +36,8 @@ class BakeMapsTableBuffers {
                        uint32_t resolution);
   BakeMapsTables import(graph::Graph& graph) const;
   uint32_t resolution() const { return resolution_; }
+  // Another map resolution: only the cones depend on it (the paths and triangles stay).
+  void set_resolution(graph::GraphExecutor& executor, uint32_t resolution);
 
  private:
   std::unique_ptr<passes::PersistentBuffer> paths_, cones_, rotated_triangles_;

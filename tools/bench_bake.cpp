@@ -28,6 +28,13 @@ using namespace sgb;
 
 namespace {
 
+// The manifest's scene, which a bake needs.
+tools::LoadedScene load_bake_scene(const std::string& scene_path) {
+  tools::LoadedScene loaded = tools::load_scene_and_environment(scene_path, 0, 0);
+  if (!loaded.scene) throw InputError(fmt::format("{}: the manifest names no glTF scene; a bake needs geometry", scene_path));
+  return loaded;
+}
+
 // One whole bake's numbers, sent from the child process that ran it.
 struct WholeBake {
   int ok = 0;
@@ -37,6 +44,8 @@ struct WholeBake {
   uint64_t device_peak_bytes = 0;
   uint64_t rays = 0;
   uint32_t pca_iterations = 0;
+  uint32_t terms = 0;                  // N_D and R_v as the bake resolved them
+  uint32_t visibility_resolution = 0;
   double explained_variance = 0.0;
   double host_peak_mib = 0.0;  // the child's peak resident set (wait4)
 };
@@ -49,13 +58,16 @@ WholeBake run_whole_bake(const std::string& scene_path, const tools::DeviceFlags
   if (pipe(fds) != 0) throw Error("bench_bake --whole: pipe() failed");
   std::fflush(stdout);
   const pid_t pid = fork();
-  if (pid < 0) throw Error("bench_bake --whole: fork() failed");
+  if (pid < 0) {
+    close(fds[0]);
+    close(fds[1]);
+    throw Error("bench_bake --whole: fork() failed");
+  }
   if (pid == 0) {
     close(fds[0]);
     WholeBake r;
     try {
-      tools::LoadedScene loaded = tools::load_scene_and_environment(scene_path, 0, 0);
-      if (!loaded.scene) throw InputError(fmt::format("{}: the manifest names no glTF scene; a bake needs geometry", scene_path));
+      const tools::LoadedScene loaded = load_bake_scene(scene_path);
       std::unique_ptr<vk::Context> context;
       if (compute) context = std::make_unique<vk::Context>(tools::context_options(device));
       bake::BakeSettings settings;
@@ -66,6 +78,8 @@ WholeBake run_whole_bake(const std::string& scene_path, const tools::DeviceFlags
       r.device_peak_bytes = out.device_peak_bytes;
       r.rays = out.rays;
       r.pca_iterations = out.pca_iterations;
+      r.terms = out.terms;
+      r.visibility_resolution = out.visibility.resolution;
       r.explained_variance = out.explained_variance;
       r.ok = 1;
     } catch (const InputError& e) {
@@ -102,12 +116,6 @@ WholeBake run_whole_bake(const std::string& scene_path, const tools::DeviceFlags
 // bake's, as measured and with both PCA stages set to the pair's mean (the PCA is the same host code
 // on the same-sized data in both bakes; its time varies between runs by more than the maps differ).
 int run_whole(const std::string& scene_path, const tools::DeviceFlags& device, uint32_t resolution, uint32_t pairs) {
-  const bake::BakeSettings defaults;
-  const uint32_t rv = defaults.visibility_resolution > 0 ? defaults.visibility_resolution : std::min(32u, resolution);
-  fmt::print("bench_bake --whole: scene {}, {}x{} maps, N_D {}, {}x{} visibility (the bake's defaults), {} pair(s), no cache\n",
-             scene_path, resolution, resolution, defaults.terms, rv, rv, pairs);
-  fmt::print("  {:<5} {:<8} {:>9} {:>9} {:>7} {:>7} {:>7} {:>9} {:>7} {:>10} {:>10}\n", "pair", "bake", "maps s", "PCA s",
-             "coef s", "vis s", "stats s", "total s", "Mray/s", "host MiB", "device MiB");
   std::vector<double> raw, evened;
   for (uint32_t p = 0; p < pairs; ++p) {
     WholeBake c, e;
@@ -115,6 +123,12 @@ int run_whole(const std::string& scene_path, const tools::DeviceFlags& device, u
       const bool compute = (k == 0) == (p % 2 == 0);
       WholeBake& r = compute ? c : e;
       r = run_whole_bake(scene_path, device, compute, resolution);
+      if (p == 0 && k == 0) {  // the settings as the first bake resolved them
+        fmt::print("bench_bake --whole: scene {}, {}x{} maps, N_D {}, {}x{} visibility (the bake's defaults), {} pair(s), no cache\n",
+                   scene_path, resolution, resolution, r.terms, r.visibility_resolution, r.visibility_resolution, pairs);
+        fmt::print("  {:<5} {:<8} {:>9} {:>9} {:>7} {:>7} {:>7} {:>9} {:>7} {:>10} {:>10}\n", "pair", "bake", "maps s", "PCA s",
+                   "coef s", "vis s", "stats s", "total s", "Mray/s", "host MiB", "device MiB");
+      }
       const bake::BakeTimes& t = r.times;
       fmt::print("  {:<5} {:<8} {:9.1f} {:9.1f} {:7.1f} {:7.1f} {:7.1f} {:9.1f} {:7.2f} {:10.0f} {:10.0f}\n", p + 1,
                  compute ? "compute" : "Embree", t.maps_ms * 1e-3, t.pca_ms * 1e-3, t.coefficients_ms * 1e-3,
@@ -175,8 +189,7 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", SGB_VERSION);
   return tools::run(app, argc, argv, [&]() -> int {
     if (whole) return run_whole(scene_path, device, resolution, app.count("--repeats") ? repeats : 1);
-    tools::LoadedScene loaded = tools::load_scene_and_environment(scene_path, 0, 0);
-    if (!loaded.scene) throw InputError(fmt::format("{}: the manifest names no glTF scene; a bake needs geometry", scene_path));
+    const tools::LoadedScene loaded = load_bake_scene(scene_path);
     const Scene& scene = *loaded.scene;
     const uint32_t total = uint32_t(scene.positions.size());
     const uint32_t count = vertices == 0 ? total : std::min(vertices, total);

@@ -101,6 +101,24 @@ TEST_F(BakeMapsTest, BatchingDoesNotChangeTheMaps) {
   EXPECT_TRUE(std::any_of(whole.begin(), whole.end(), [](float y) { return y > 0.0f; }));
 }
 
+// A baker that changes map resolution replaces only what depends on it (the tiles' cones): its
+// maps at each resolution are a fresh baker's.
+TEST_F(BakeMapsTest, AnotherResolutionOnTheSameBakerGivesAFreshBakersMaps) {
+  const Scene scene = load_gltf(test::scene_file("bunny_low.glb"));
+  const Bvh bvh = build_bvh(scene.positions, scene.triangles);
+  const uint32_t count = 16;
+  bake::DeviceMapBaker reused(*context, scene, bvh);
+  for (uint32_t r : {20u, 32u, 20u}) {
+    bake::MapBakeSettings st;
+    st.resolution = r;
+    std::vector<float> again(size_t(count) * r * r), fresh(again.size());
+    reused.bake(st, 200, count, again);
+    bake::DeviceMapBaker(*context, scene, bvh).bake(st, 200, count, fresh);
+    EXPECT_EQ(again, fresh) << "R " << r;
+    EXPECT_TRUE(std::any_of(again.begin(), again.end(), [](float y) { return y > 0.0f; })) << "R " << r;
+  }
+}
+
 // bake_tile_cones: every texel direction of a mask tile lies inside its cone, and the cones are not
 // much wider than the tiles (a 4 x 2 tile of a 128 x 128 map spans a few degrees).
 TEST(BakeTileCones, HoldEveryDirectionOfTheirTile) {
