@@ -272,7 +272,7 @@ class MapTracer {
     const uint32_t rv = st_.visibility_resolution;
     if (device_) {
       if (!baker_) {
-        bvh_ = std::make_unique<Bvh>(build_bvh(scene_.positions, scene_.triangles));
+        bvh_ = std::make_unique<Bvh>(build_bvh(scene_.positions, scene_.triangles, bake_bvh_options()));
         baker_ = std::make_unique<DeviceMapBaker>(*context_, scene_, *bvh_);
       }
       const DeviceMapBaker::Result res =

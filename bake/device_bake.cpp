@@ -15,6 +15,13 @@ namespace sgb::bake {
 
 using namespace graph;
 
+BvhBuildOptions bake_bvh_options() {
+  BvhBuildOptions o;
+  o.triangle_pairs = true;
+  o.max_leaf_size = 2;
+  return o;
+}
+
 glm::uvec2 bake_mask_tiles(uint32_t r) {
   return {SGB_BAKE_MASK_TILES_X(r), SGB_BAKE_MASK_TILES_Y(r)};
 }
@@ -49,7 +56,8 @@ BakeMapsTableBuffers::BakeMapsTableBuffers(GraphExecutor& executor, const Bvh& b
   paths_ = passes::PersistentBuffer::upload(executor, "bake-origin-paths", paths.data(), paths.size() * sizeof(paths[0]),
                                             VK_FORMAT_R32G32B32A32_UINT);
   set_resolution(executor, resolution);
-  const std::vector<gpu::BvhTriangle> rotated = bvh_rotated_triangles(bvh);
+  triangle_pairs_ = bvh.triangle_pairs;
+  const std::vector<gpu::BvhTriangle> rotated = bvh.triangle_pairs ? bvh_rotated_triangle_pairs(bvh) : bvh_rotated_triangles(bvh);
   rotated_triangles_ = passes::PersistentBuffer::upload(executor, "bake-rotated-triangles", rotated.data(),
                                                         rotated.size() * sizeof(rotated[0]), VK_FORMAT_R32G32B32A32_SFLOAT);
 }
@@ -63,7 +71,8 @@ void BakeMapsTableBuffers::set_resolution(GraphExecutor& executor, uint32_t reso
 
 BakeMapsTables BakeMapsTableBuffers::import(Graph& graph) const {
   return {paths_->import(graph),  paths_->texel_view(),  cones_->import(graph),
-          cones_->texel_view(),   rotated_triangles_->import(graph), rotated_triangles_->texel_view()};
+          cones_->texel_view(),   rotated_triangles_->import(graph), rotated_triangles_->texel_view(),
+          triangle_pairs_};
 }
 
 BakeMapsOutput add_bake_maps_pass(Graph& g, const passes::SceneBuffers& scene, const BakeMapsTables& tables,
@@ -126,7 +135,7 @@ BakeMapsOutput add_bake_maps_pass(Graph& g, const passes::SceneBuffers& scene, c
       list = b.write(list, Access::StorageReadWrite);
       return [=, m = maps, l = list, tm = masks, node_view = bvh.node_texels, triangle_view = tables.rotated_triangle_texels,
               vertex_view = scene.vertex_texels, path_view = tables.path_texels](PassContext& ctx) {
-        const uint32_t spec[] = {retrace ? 1u : 0u};
+        const uint32_t spec[] = {retrace ? 1u : 0u, tables.triangle_pairs ? 1u : 0u};
         vk::ComputePipeline& pipeline = ctx.pipeline("bake_maps", bindings, sizeof(gpu::BakeMapsParams), spec);
         ctx.bind(pipeline, vk::DescriptorWriter()
                                .storage_texel_buffer(SGB_BAKE_MAPS_BINDING_NODES, node_view)

@@ -27,6 +27,7 @@ struct BakeMapsTables {
   VkBufferView cone_texels = VK_NULL_HANDLE;  // RGBA32F
   graph::BufferHandle rotated_triangles;
   VkBufferView rotated_triangle_texels = VK_NULL_HANDLE;  // RGBA32F
+  bool triangle_pairs = false;  // the table is bvh_rotated_triangle_pairs (a BVH built with triangle_pairs)
 };
 
 // Those tables for one BVH, its bake origins and a map resolution, uploaded once.
@@ -42,7 +43,13 @@ class BakeMapsTableBuffers {
  private:
   std::unique_ptr<passes::PersistentBuffer> paths_, cones_, rotated_triangles_;
   uint32_t resolution_;
+  bool triangle_pairs_ = false;
 };
+
+// The BVH the compute bake traces (bake_service, bench_bake): leaves of triangle pairs, which
+// bake-maps tests at half the texel loads of two triangles (lib/bvh.glsl). DeviceMapBaker takes
+// any BVH of the scene, with pairs or without.
+BvhBuildOptions bake_bvh_options();
 
 // Mask tiles (SGB_BAKE_MASK_TILE_W x _H texels, shared/bake_maps.h) across and down an R x R map.
 glm::uvec2 bake_mask_tiles(uint32_t resolution);

@@ -22,6 +22,9 @@
 layout(local_size_x = SGB_BAKE_MAPS_TILE, local_size_y = SGB_BAKE_MAPS_TILE) in;
 
 layout(constant_id = 0) const bool kRetrace = false;
+// The BVH's leaves hold triangle pairs (BvhBuildOptions::triangle_pairs) and the triangle table is
+// bvh_rotated_triangle_pairs: lib/bvh.glsl.
+layout(constant_id = 1) const bool kTrianglePairs = false;
 
 // The BVH's tables as storage texel buffers: on lavapipe an image load is inline code (8 loads and
 // a transpose), where a texel fetch of a 128-bit format is a called function around which the
@@ -50,6 +53,7 @@ const uint kDroppedSiblings = 0x80000000u;  // retrace list entry: texel | this 
 #define SGB_BVH_GROUP_SIZE SGB_BAKE_MAPS_GROUP
 #define SGB_BVH_ORIGIN_PATHS
 #define SGB_BVH_ROTATED_TRIANGLES  // the triangle table: bvh_rotated_triangles (BakeMapsTables)
+#define SGB_BVH_TRIANGLE_PAIRS kTrianglePairs  // or bvh_rotated_triangle_pairs
 #include "lib/bvh.glsl"
 
 SgbRayQuery texel_ray(int vertex, uint i, uint j) {

@@ -167,13 +167,16 @@ int main(int argc, char** argv) {
   app.add_option("--repeats", repeats, "runs of each bake; the median is reported")->check(CLI::Range(1u, 100u))->capture_default_str();
   app.add_option("--pca-rows", pca_rows, "rows of the PCA data-pass batch (0: skip that part)")->capture_default_str();
   app.add_option("--pca-block", pca_block, "block vectors of the PCA data pass (N_D + oversampling)")->capture_default_str();
-  BvhBuildOptions bvh_options;
-  app.add_option("--leaf-size", bvh_options.max_leaf_size, "most triangles per BVH leaf of the device bake")
+  BvhBuildOptions bvh_options = bake::bake_bvh_options();
+  app.add_option("--leaf-size", bvh_options.max_leaf_size, "most triangles (or pairs) per BVH leaf of the device bake")
       ->check(CLI::Range(1u, SGB_BVH_MAX_LEAF))
       ->capture_default_str();
   app.add_option("--traversal-cost", bvh_options.traversal_cost,
                  "SAH cost of a node step against one triangle test, for the device bake's BVH")
       ->check(CLI::Range(0.05f, 20.0f))
+      ->capture_default_str();
+  app.add_flag("--triangle-pairs,!--no-triangle-pairs", bvh_options.triangle_pairs,
+               "the device bake's BVH leaves hold pairs of triangles that share an edge")
       ->capture_default_str();
   bool no_embree = false;
   app.add_flag("--no-embree", no_embree, "skip the Embree bakes and the agreement check (the device's work alone, for profilers)");
@@ -262,8 +265,10 @@ int main(int argc, char** argv) {
                loaded.manifest.name, chunks * chunk, total, chunks, chunk, resolution, resolution, rays,
                std::thread::hardware_concurrency() == 1 ? "1 thread" : fmt::format("{} threads", std::thread::hardware_concurrency()),
                context.device_info().name);
-    fmt::print("  device bake's BVH: {} nodes, {} leaves of at most {} triangles, {} references, depth {}, SAH cost {:.2f}\n",
-               bvh.stats.node_count, bvh.stats.leaf_count, bvh_options.max_leaf_size, bvh.stats.triangle_references,
+    fmt::print("  device bake's BVH: {} nodes, {} leaves of at most {} {}, {} triangle references{}, depth {}, SAH cost {:.2f}\n",
+               bvh.stats.node_count, bvh.stats.leaf_count, bvh_options.max_leaf_size,
+               bvh.triangle_pairs ? "pairs" : "triangles", bvh.stats.triangle_references,
+               bvh.triangle_pairs ? fmt::format(" in {} pair references", bvh.stats.pair_references) : std::string(),
                bvh.stats.max_depth, bvh.stats.sah_cost);
     const auto line = [&](const char* what, double ms) {
       fmt::print("  {:<34} {:9.1f} ms  {:7.2f} Mrays/s   whole scene ~{:.0f} s\n", what, ms, double(rays) / (ms * 1e3),

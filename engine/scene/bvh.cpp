@@ -9,7 +9,9 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <initializer_list>
 #include <limits>
+#include <unordered_map>
 
 #include "core/error.h"
 
@@ -34,6 +36,7 @@ struct BuildLeaf : BuildNode {
 struct BuildInput {
   std::span<const glm::vec3> positions;
   std::span<const glm::uvec3> triangles;
+  const TrianglePairs* pairs = nullptr;  // triangle_pairs: the build primitives are its entries
 };
 
 void* create_node(RTCThreadLocalAllocator alloc, unsigned int child_count, void*) {
@@ -63,15 +66,9 @@ void* create_leaf(RTCThreadLocalAllocator alloc, const RTCBuildPrimitive* prims,
   return leaf;
 }
 
-// Spatial splits: the part of the triangle on each side of the plane, clipped to the reference's
-// current bounds (a reference may already be a piece of its triangle).
-void split_primitive(const RTCBuildPrimitive* prim, unsigned int dim, float pos, RTCBounds* left_out, RTCBounds* right_out,
-                     void* user) {
-  const auto& in = *static_cast<const BuildInput*>(user);
-  const glm::uvec3 tri = in.triangles[prim->primID];
-  const glm::vec3 v[3] = {in.positions[tri.x], in.positions[tri.y], in.positions[tri.z]};
-  glm::vec3 lmin(std::numeric_limits<float>::infinity()), lmax(-std::numeric_limits<float>::infinity());
-  glm::vec3 rmin = lmin, rmax = lmax;
+// Spatial splits: the part of a triangle on each side of the plane, grown into the boxes.
+void clip_triangle(const glm::vec3 (&v)[3], unsigned int dim, float pos, glm::vec3& lmin, glm::vec3& lmax, glm::vec3& rmin,
+                   glm::vec3& rmax) {
   for (int i = 0; i < 3; ++i) {
     const glm::vec3& a = v[i];
     const glm::vec3& b = v[(i + 1) % 3];
@@ -84,6 +81,28 @@ void split_primitive(const RTCBuildPrimitive* prim, unsigned int dim, float pos,
       lmin = glm::min(lmin, p), lmax = glm::max(lmax, p);
       rmin = glm::min(rmin, p), rmax = glm::max(rmax, p);
     }
+  }
+}
+
+// The reference's triangle (or pair) on each side, clipped to the reference's current bounds (a
+// reference may already be a piece of it).
+void split_primitive(const RTCBuildPrimitive* prim, unsigned int dim, float pos, RTCBounds* left_out, RTCBounds* right_out,
+                     void* user) {
+  const auto& in = *static_cast<const BuildInput*>(user);
+  glm::vec3 lmin(std::numeric_limits<float>::infinity()), lmax(-std::numeric_limits<float>::infinity());
+  glm::vec3 rmin = lmin, rmax = lmax;
+  if (in.pairs) {
+    const glm::uvec4 q = in.pairs->vertices[prim->primID];
+    const glm::vec3 first[3] = {in.positions[q.x], in.positions[q.y], in.positions[q.z]};
+    clip_triangle(first, dim, pos, lmin, lmax, rmin, rmax);
+    if (q.w != q.z) {
+      const glm::vec3 second[3] = {in.positions[q.x], in.positions[q.z], in.positions[q.w]};
+      clip_triangle(second, dim, pos, lmin, lmax, rmin, rmax);
+    }
+  } else {
+    const glm::uvec3 tri = in.triangles[prim->primID];
+    const glm::vec3 v[3] = {in.positions[tri.x], in.positions[tri.y], in.positions[tri.z]};
+    clip_triangle(v, dim, pos, lmin, lmax, rmin, rmax);
   }
   const glm::vec3 pmin(prim->lower_x, prim->lower_y, prim->lower_z), pmax(prim->upper_x, prim->upper_y, prim->upper_z);
   lmin = glm::max(lmin, pmin), lmax = glm::min(lmax, pmax);
@@ -151,6 +170,18 @@ struct Flattener {
   static float bits(uint32_t u) { return std::bit_cast<float>(u); }
 
   uint32_t emit_leaf(const BuildLeaf* leaf) {
+    ++bvh.stats.leaf_count;
+    if (in.pairs) {
+      const uint32_t first = uint32_t(bvh.triangles.size() / 2);
+      for (uint32_t i = 0; i < leaf->count; ++i) {
+        const glm::uvec4 q = in.pairs->vertices[leaf->triangles[i]];
+        const glm::uvec2 id = in.pairs->ids[leaf->triangles[i]];
+        const glm::vec4 a(in.positions[q.x], bits(id.x)), c(in.positions[q.z], 0.0f);
+        bvh.triangles.push_back(gpu::BvhTriangle{a, glm::vec4(in.positions[q.y], 0.0f), c});
+        bvh.triangles.push_back(gpu::BvhTriangle{glm::vec4(glm::vec3(a), bits(id.y)), c, glm::vec4(in.positions[q.w], 0.0f)});
+      }
+      return first;
+    }
     const uint32_t first = uint32_t(bvh.triangles.size());
     for (uint32_t i = 0; i < leaf->count; ++i) {
       const uint32_t id = leaf->triangles[i];
@@ -158,7 +189,6 @@ struct Flattener {
       bvh.triangles.push_back(gpu::BvhTriangle{glm::vec4(in.positions[t.x], bits(id)), glm::vec4(in.positions[t.y], 0.0f),
                                                glm::vec4(in.positions[t.z], 0.0f)});
     }
-    ++bvh.stats.leaf_count;
     return first;
   }
 
@@ -241,6 +271,113 @@ std::vector<gpu::BvhTriangle> bvh_rotated_triangles(const Bvh& bvh) {
   return out;
 }
 
+std::vector<gpu::BvhTriangle> bvh_rotated_triangle_pairs(const Bvh& bvh) {
+  if (!bvh.triangle_pairs) throw Error("bvh_rotated_triangle_pairs: the BVH was not built with triangle_pairs");
+  std::vector<gpu::BvhTriangle> out;
+  out.reserve(bvh.triangles.size() / 2 * 3);
+  const auto rotate = [](const glm::vec4& v, int k) { return glm::vec3(v[(k + 1) % 3], v[(k + 2) % 3], v[k]); };
+  for (size_t i = 0; i + 1 < bvh.triangles.size(); i += 2) {
+    const gpu::BvhTriangle& first = bvh.triangles[i];
+    const gpu::BvhTriangle& second = bvh.triangles[i + 1];
+    for (int k = 0; k < 3; ++k) {
+      const glm::vec3 a = rotate(first.v0, k), b = rotate(first.v1, k), c = rotate(first.v2, k), d = rotate(second.v2, k);
+      out.push_back({glm::vec4(a, b.x), glm::vec4(b.y, b.z, c.x, c.y), glm::vec4(c.z, d)});
+    }
+  }
+  return out;
+}
+
+TrianglePairs pair_triangles(std::span<const glm::vec3> positions, std::span<const glm::uvec3> triangles) {
+  // Weld: one id per distinct position (bit pattern), so that seams with split vertices pair too.
+  std::vector<uint32_t> weld(positions.size());
+  {
+    struct Key {
+      uint32_t x, y, z;
+      bool operator==(const Key&) const = default;
+    };
+    struct Hash {
+      size_t operator()(const Key& k) const {
+        return size_t(k.x) * 0x9E3779B97F4A7C15ull ^ size_t(k.y) * 0xC2B2AE3D27D4EB4Full ^ size_t(k.z) * 0x165667B19E3779F9ull;
+      }
+    };
+    std::unordered_map<Key, uint32_t, Hash> ids;
+    ids.reserve(positions.size());
+    for (size_t i = 0; i < positions.size(); ++i) {
+      const Key k{std::bit_cast<uint32_t>(positions[i].x), std::bit_cast<uint32_t>(positions[i].y),
+                  std::bit_cast<uint32_t>(positions[i].z)};
+      weld[i] = ids.emplace(k, uint32_t(ids.size())).first->second;
+    }
+  }
+  // Edges of the triangles that are not degenerate after welding, grouped by their two ends.
+  struct Edge {
+    uint64_t key;
+    uint32_t triangle;
+    uint32_t side;  // the edge runs from vertex `side` to vertex side + 1 (mod 3)
+  };
+  std::vector<Edge> edges;
+  edges.reserve(triangles.size() * 3);
+  const auto welded = [&](uint32_t t, uint32_t k) { return weld[triangles[t][k % 3]]; };
+  for (uint32_t t = 0; t < triangles.size(); ++t) {
+    if (welded(t, 0) == welded(t, 1) || welded(t, 1) == welded(t, 2) || welded(t, 2) == welded(t, 0)) continue;
+    for (uint32_t k = 0; k < 3; ++k) {
+      const uint32_t p = welded(t, k), q = welded(t, k + 1);
+      edges.push_back({uint64_t(std::min(p, q)) << 32 | std::max(p, q), t, k});
+    }
+  }
+  std::sort(edges.begin(), edges.end(), [](const Edge& x, const Edge& y) {
+    return x.key != y.key ? x.key < y.key : x.triangle < y.triangle;
+  });
+  // Each triangle's three edges as [begin, end) ranges of `edges`.
+  std::vector<glm::uvec2> range(size_t(triangles.size()) * 3, glm::uvec2(0u));
+  for (size_t e = 0; e < edges.size();) {
+    size_t end = e;
+    while (end < edges.size() && edges[end].key == edges[e].key) ++end;
+    for (size_t k = e; k < end; ++k) range[size_t(edges[k].triangle) * 3 + edges[k].side] = glm::uvec2(uint32_t(e), uint32_t(end));
+    e = end;
+  }
+  const auto box_area = [&](std::initializer_list<uint32_t> vertices) {
+    glm::vec3 lo(std::numeric_limits<float>::infinity()), hi(-std::numeric_limits<float>::infinity());
+    for (uint32_t v : vertices) lo = glm::min(lo, positions[v]), hi = glm::max(hi, positions[v]);
+    return half_area(lo, hi);
+  };
+  TrianglePairs out;
+  out.vertices.reserve(triangles.size());
+  out.ids.reserve(triangles.size());
+  std::vector<bool> taken(triangles.size(), false);
+  for (uint32_t t = 0; t < triangles.size(); ++t) {
+    if (taken[t]) continue;
+    taken[t] = true;
+    const glm::uvec3 v = triangles[t];
+    const double own = box_area({v.x, v.y, v.z});
+    double best_area = std::numeric_limits<double>::infinity();
+    uint32_t best = SGB_BVH_INVALID, best_side = 0, best_d = 0;
+    for (uint32_t k = 0; k < 3; ++k) {
+      const glm::uvec2 r = range[size_t(t) * 3 + k];
+      for (uint32_t e = r.x; e < r.y; ++e) {
+        const uint32_t s = edges[e].triangle;
+        if (taken[s]) continue;
+        const uint32_t d = triangles[s][(edges[e].side + 2) % 3];
+        const double area = box_area({v.x, v.y, v.z, d});
+        const glm::uvec3 w = triangles[s];
+        if (area < best_area && area <= own + box_area({w.x, w.y, w.z}))
+          best_area = area, best = s, best_side = k, best_d = d;
+      }
+    }
+    // Rotated so that the shared edge is (c, a): a = v[k + 1], b = v[k + 2], c = v[k].
+    const uint32_t k = best == SGB_BVH_INVALID ? 0u : best_side;
+    const uint32_t a = v[(k + 1) % 3], b = v[(k + 2) % 3], c = v[k];
+    if (best == SGB_BVH_INVALID) {
+      out.vertices.push_back(glm::uvec4(a, b, c, c));
+      out.ids.push_back(glm::uvec2(t, SGB_BVH_INVALID));
+    } else {
+      taken[best] = true;
+      out.vertices.push_back(glm::uvec4(a, b, c, best_d));
+      out.ids.push_back(glm::uvec2(t, best));
+    }
+  }
+  return out;
+}
+
 std::vector<uint32_t> bvh_node_texels(const Bvh& bvh) {
   std::vector<uint32_t> out((sizeof(gpu::BvhHeader) + bvh.nodes.size() * sizeof(gpu::BvhNode)) / 4);
   std::memcpy(out.data(), &bvh.header, sizeof(gpu::BvhHeader));
@@ -296,6 +433,7 @@ Bvh build_bvh(std::span<const glm::vec3> positions, std::span<const glm::uvec3> 
   check_input(positions, triangles);
   const auto start = std::chrono::steady_clock::now();
   Bvh bvh;
+  bvh.triangle_pairs = options.triangle_pairs;
   constexpr float kInf = std::numeric_limits<float>::infinity();
 
   if (triangles.empty()) {
@@ -309,15 +447,19 @@ Bvh build_bvh(std::span<const glm::vec3> positions, std::span<const glm::uvec3> 
     return bvh;
   }
 
-  // One build primitive per triangle; spare capacity for the references spatial splits create.
+  // One build primitive per triangle (or pair); spare capacity for the references spatial splits
+  // create.
+  TrianglePairs pairs;
+  if (options.triangle_pairs) pairs = pair_triangles(positions, triangles);
+  const size_t primitives = options.triangle_pairs ? pairs.vertices.size() : triangles.size();
   const bool splits = options.quality == BvhQuality::High;
-  const size_t capacity = splits ? size_t(double(triangles.size()) * std::max(1.0f, options.split_capacity)) : triangles.size();
+  const size_t capacity = splits ? size_t(double(primitives) * std::max(1.0f, options.split_capacity)) : primitives;
   std::vector<RTCBuildPrimitive> prims(capacity);
   glm::vec3 scene_min(kInf), scene_max(-kInf);
-  for (size_t i = 0; i < triangles.size(); ++i) {
-    const glm::uvec3 t = triangles[i];
-    const glm::vec3 lo = glm::min(positions[t.x], glm::min(positions[t.y], positions[t.z]));
-    const glm::vec3 hi = glm::max(positions[t.x], glm::max(positions[t.y], positions[t.z]));
+  for (size_t i = 0; i < primitives; ++i) {
+    const glm::uvec4 t = options.triangle_pairs ? pairs.vertices[i] : glm::uvec4(triangles[i], triangles[i].z);
+    const glm::vec3 lo = glm::min(glm::min(positions[t.x], positions[t.y]), glm::min(positions[t.z], positions[t.w]));
+    const glm::vec3 hi = glm::max(glm::max(positions[t.x], positions[t.y]), glm::max(positions[t.z], positions[t.w]));
     prims[i] = RTCBuildPrimitive{lo.x, lo.y, lo.z, 0u, hi.x, hi.y, hi.z, uint32_t(i)};
     scene_min = glm::min(scene_min, lo);
     scene_max = glm::max(scene_max, hi);
@@ -326,7 +468,7 @@ Bvh build_bvh(std::span<const glm::vec3> positions, std::span<const glm::uvec3> 
   RTCDevice device = rtcNewDevice(nullptr);
   if (!device) throw Error(fmt::format("BVH build: rtcNewDevice failed (Embree error {})", int(rtcGetDeviceError(nullptr))));
   RTCBVH rtc_bvh = rtcNewBVH(device);
-  BuildInput input{positions, triangles};
+  BuildInput input{positions, triangles, options.triangle_pairs ? &pairs : nullptr};
 
   RTCBuildArguments args = rtcDefaultBuildArguments();
   args.byteSize = sizeof(args);
@@ -343,7 +485,7 @@ Bvh build_bvh(std::span<const glm::vec3> positions, std::span<const glm::uvec3> 
   args.intersectionCost = options.intersection_cost;
   args.bvh = rtc_bvh;
   args.primitives = prims.data();
-  args.primitiveCount = triangles.size();
+  args.primitiveCount = primitives;
   args.primitiveArrayCapacity = capacity;
   args.createNode = create_node;
   args.setNodeChildren = set_node_children;
@@ -383,7 +525,14 @@ Bvh build_bvh(std::span<const glm::vec3> positions, std::span<const glm::uvec3> 
   bvh.bounds_min = scene_min;
   bvh.bounds_max = scene_max;
   bvh.stats.node_count = uint32_t(bvh.nodes.size());
-  bvh.stats.triangle_references = uint32_t(bvh.triangles.size());
+  if (options.triangle_pairs) {
+    bvh.stats.pair_references = uint32_t(bvh.triangles.size() / 2);
+    bvh.stats.triangle_references = 0;
+    for (size_t i = 1; i < bvh.triangles.size(); i += 2)
+      bvh.stats.triangle_references += std::bit_cast<uint32_t>(bvh.triangles[i].v0.w) == SGB_BVH_INVALID ? 1u : 2u;
+  } else {
+    bvh.stats.triangle_references = uint32_t(bvh.triangles.size());
+  }
   bvh.stats.build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   return bvh;
 }

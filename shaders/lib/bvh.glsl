@@ -195,6 +195,58 @@ BvhTriangle sgb_bvh_triangle(SgbRayQuery q, uint i) {
                      SGB_BVH_TRIANGLE_TEXEL(b + 2));
 }
 
+// A BVH built with triangle pairs (engine/scene/bvh.h, BvhBuildOptions::triangle_pairs) has leaf
+// entries of two triangles (a, b, c) and (a, c, d) that share the edge (c, a), read as one rotated
+// entry of 3 texels (bvh_rotated_triangle_pairs: a.xyz b.x | b.yz c.xy | c.z d.xyz). A shader that
+// traverses one defines SGB_BVH_TRIANGLE_PAIRS as a boolean (a specialization constant) next to
+// SGB_BVH_ROTATED_TRIANGLES; the loop then tests a pair per iteration and reports the hit's leaf
+// entry instead of a triangle id (there is none in the table), so ignore_triangle must be
+// SGB_BVH_INVALID. Half the texels of two triangle tests, five edge functions instead of six.
+#ifndef SGB_BVH_TRIANGLE_PAIRS
+#define SGB_BVH_TRIANGLE_PAIRS false
+#endif
+
+// The watertight test on both triangles of a pair (each exactly as sgb_ray_sheared_triangle: the
+// shared edge's function is computed once, negated for the second triangle, which is exact, so the
+// pair stays watertight with its neighbours). A lone triangle's second has d = c: its determinant
+// is exactly 0 and it is never hit.
+bool sgb_bvh_ray_pair(SgbRayQuery q, BvhTriangle p, inout float t_max) {
+  precise vec3 a = p.v0.xyz - q.rotated_origin;
+  precise vec3 b = vec3(p.v0.w, p.v1.xy) - q.rotated_origin;
+  precise vec3 c = vec3(p.v1.zw, p.v2.x) - q.rotated_origin;
+  precise vec3 d = p.v2.yzw - q.rotated_origin;
+  precise float ax = a.x - q.shear.x * a.z;
+  precise float ay = a.y - q.shear.y * a.z;
+  precise float bx = b.x - q.shear.x * b.z;
+  precise float by = b.y - q.shear.y * b.z;
+  precise float cx = c.x - q.shear.x * c.z;
+  precise float cy = c.y - q.shear.y * c.z;
+  precise float dx = d.x - q.shear.x * d.z;
+  precise float dy = d.y - q.shear.y * d.z;
+  precise float e_bc = cx * by - cy * bx;
+  precise float e_ca = ax * cy - ay * cx;
+  precise float e_ab = bx * ay - by * ax;
+  precise float e_cd = dx * cy - dy * cx;
+  precise float e_da = ax * dy - ay * dx;
+  float e_ac = -e_ca;
+  float az = q.shear.z * a.z;
+  float bz = q.shear.z * b.z;
+  float cz = q.shear.z * c.z;
+  float dz = q.shear.z * d.z;
+  // (a, b, c): u, v, w = e_bc, e_ca, e_ab; (a, c, d): e_cd, e_da, e_ac.
+  bool out1 = (e_bc < 0.0 || e_ca < 0.0 || e_ab < 0.0) && (e_bc > 0.0 || e_ca > 0.0 || e_ab > 0.0);
+  bool out2 = (e_cd < 0.0 || e_da < 0.0 || e_ac < 0.0) && (e_cd > 0.0 || e_da > 0.0 || e_ac > 0.0);
+  float det1 = e_bc + e_ca + e_ab;
+  float det2 = e_cd + e_da + e_ac;
+  float t1 = (e_bc * az + e_ca * bz + e_ab * cz) * (1.0 / det1);
+  float t2 = (e_cd * az + e_da * cz + e_ac * dz) * (1.0 / det2);
+  bool hit1 = !out1 && det1 != 0.0 && t1 > q.t_min && t1 < t_max;
+  float t = hit1 ? t1 : t_max;
+  bool hit2 = !out2 && det2 != 0.0 && t2 > q.t_min && t2 < t;
+  t_max = hit2 ? t2 : t;
+  return hit1 || hit2;
+}
+
 // The watertight test on a triangle from sgb_bvh_triangle.
 bool sgb_bvh_ray_triangle(SgbRayQuery q, BvhTriangle tri, inout float t_max, out vec2 uv) {
 #ifdef SGB_BVH_ROTATED_TRIANGLES
@@ -427,11 +479,15 @@ uint sgb_trace_loop(SgbRayQuery q, inout float t_max, out vec2 hit_uv, uint igno
     // One triangle of the pending leaf.
     if (w.leaf_first < w.leaf_end) {
       BvhTriangle tri = sgb_bvh_triangle(q, w.leaf_first);
-      uint id = floatBitsToUint(tri.v0.w);
-      vec2 uv;
-      if (id != ignore_triangle && sgb_bvh_ray_triangle(q, tri, t_max, uv)) {
-        hit_triangle = id;
-        hit_uv = uv;
+      if (SGB_BVH_TRIANGLE_PAIRS) {
+        if (sgb_bvh_ray_pair(q, tri, t_max)) hit_triangle = w.leaf_first;
+      } else {
+        uint id = floatBitsToUint(tri.v0.w);
+        vec2 uv;
+        if (id != ignore_triangle && sgb_bvh_ray_triangle(q, tri, t_max, uv)) {
+          hit_triangle = id;
+          hit_uv = uv;
+        }
       }
       ++w.leaf_first;
     }

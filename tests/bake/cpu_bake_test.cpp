@@ -7,54 +7,13 @@
 #include "bake/cpu_bake.h"
 #include "core/error.h"
 #include "shared/hemisphere.h"
+#include "support/closed_box.h"
 #include "support/test_helpers.h"
 
 using namespace sgb;
 
-namespace {
-
-// A box [-1,1] x [0,2] x [-1,1], faces pointing inwards, the floor a 2x2 grid so that vertex 4 is
-// its centre (0, 0, 0) with normal +Y.
-Scene closed_box() {
-  Scene s;
-  for (int z = -1; z <= 1; ++z)
-    for (int x = -1; x <= 1; ++x) {
-      s.positions.push_back(glm::vec3(float(x), 0.0f, float(z)));
-      s.normals.push_back(glm::vec3(0, 1, 0));
-    }
-  for (uint32_t z = 0; z < 2; ++z)
-    for (uint32_t x = 0; x < 2; ++x) {
-      const uint32_t a = z * 3 + x;
-      s.triangles.push_back({a, a + 3, a + 4});
-      s.triangles.push_back({a, a + 4, a + 1});
-    }
-  const auto quad = [&](glm::vec3 a, glm::vec3 b, glm::vec3 c, glm::vec3 d) {
-    const uint32_t k = uint32_t(s.positions.size());
-    const glm::vec3 n = glm::normalize(glm::cross(b - a, c - a));
-    for (const glm::vec3& p : {a, b, c, d}) {
-      s.positions.push_back(p);
-      s.normals.push_back(n);
-    }
-    s.triangles.push_back({k, k + 1, k + 2});
-    s.triangles.push_back({k, k + 2, k + 3});
-  };
-  quad({-1, 2, -1}, {1, 2, -1}, {1, 2, 1}, {-1, 2, 1});    // ceiling
-  quad({-1, 0, -1}, {-1, 2, -1}, {-1, 2, 1}, {-1, 0, 1});  // x = -1
-  quad({1, 0, -1}, {1, 0, 1}, {1, 2, 1}, {1, 2, -1});      // x = +1
-  quad({-1, 0, -1}, {1, 0, -1}, {1, 2, -1}, {-1, 2, -1});  // z = -1
-  quad({-1, 0, 1}, {-1, 2, 1}, {1, 2, 1}, {1, 0, 1});      // z = +1
-  Material m;
-  s.materials = {m};
-  s.triangle_materials.assign(s.triangles.size(), 0);
-  s.bounds_min = glm::vec3(-1, 0, -1);
-  s.bounds_max = glm::vec3(1, 2, 1);
-  return s;
-}
-
-}  // namespace
-
 TEST(CpuBake, BoxWallsAtTheirExactDistances) {
-  const Scene s = closed_box();
+  const Scene s = test::closed_box();
   const EmbreeScene embree(s.positions, s.triangles);
   bake::MapBakeSettings st;
   st.resolution = 32;
@@ -81,7 +40,7 @@ TEST(CpuBake, BoxWallsAtTheirExactDistances) {
 }
 
 TEST(CpuBake, OpenSkyMissesEverywhere) {
-  Scene s = closed_box();
+  Scene s = test::closed_box();
   s.triangles.resize(8);  // the floor only
   s.triangle_materials.resize(8);
   const EmbreeScene embree(s.positions, s.triangles);
@@ -139,7 +98,7 @@ TEST(CpuBake, AVertexOnTheFloorSeesTheFloorBelowAndTheSkyAbove) {
 }
 
 TEST(CpuBake, BadRangesAndSizesAreErrors) {
-  const Scene s = closed_box();
+  const Scene s = test::closed_box();
   const EmbreeScene embree(s.positions, s.triangles);
   bake::MapBakeSettings st;
   st.resolution = 8;

@@ -14,17 +14,32 @@
 #include "passes/copy_passes.h"
 #include "scene/bvh.h"
 #include "shared/hemisphere.h"
+#include "support/closed_box.h"
 
 namespace sgb {
 namespace {
 
 using test::GpuTest;
 
-class BakeMapsTest : public GpuTest {};
+class BakeMapsTest : public GpuTest {
+ protected:
+  void check_against_embree(const BvhBuildOptions& bvh_options);
+};
 
-TEST_F(BakeMapsTest, MatchesTheEmbreeBakeOnThePaperScene) {
+// The bake's own BVH (leaves of triangle pairs) and one of single triangles: bake-maps traces both.
+TEST_F(BakeMapsTest, MatchesTheEmbreeBakeOnThePaperScene) { check_against_embree(bake::bake_bvh_options()); }
+
+TEST_F(BakeMapsTest, MatchesTheEmbreeBakeOnThePaperSceneWithoutTrianglePairs) {
+  BvhBuildOptions o = bake::bake_bvh_options();
+  o.triangle_pairs = false;
+  o.max_leaf_size = 4;
+  check_against_embree(o);
+}
+
+void BakeMapsTest::check_against_embree(const BvhBuildOptions& bvh_options) {
   const Scene scene = load_gltf(test::scene_file("paper_scene.glb"));
-  const Bvh bvh = build_bvh(scene.positions, scene.triangles);
+  const Bvh bvh = build_bvh(scene.positions, scene.triangles, bvh_options);
+  ASSERT_EQ(bvh.triangle_pairs, bvh_options.triangle_pairs);
   const EmbreeScene embree(scene.positions, scene.triangles);
   bake::MapBakeSettings st;
   st.resolution = 32;
@@ -83,9 +98,36 @@ TEST_F(BakeMapsTest, MatchesTheEmbreeBakeOnThePaperScene) {
   EXPECT_LE(miss_disagree, gpu_maps.size() / 10000 + 2);
 }
 
+// Watertight pairs: from the centre of a closed box's floor every ray hits a wall, also the rays
+// through the diagonals that each face's two triangles share (the texels on the map's diagonals
+// run along x = z, and so does the ceiling's diagonal), whose edge function a pair computes once.
+TEST_F(BakeMapsTest, NoRayLeavesAClosedBoxThroughAPairsSharedEdge) {
+  const Scene scene = test::closed_box();
+  const Bvh bvh = build_bvh(scene.positions, scene.triangles, bake::bake_bvh_options());
+  ASSERT_TRUE(bvh.triangle_pairs);
+  ASSERT_EQ(bvh.stats.triangle_references, bvh.stats.pair_references * 2) << "every face's two triangles pair";
+  const EmbreeScene embree(scene.positions, scene.triangles);
+  bake::DeviceMapBaker baker(*context, scene, bvh);
+  for (uint32_t r : {64u, 96u, 128u}) {
+    bake::MapBakeSettings st;
+    st.resolution = r;
+    st.distance_scale = 0.5f;
+    std::vector<float> maps(size_t(r) * r), embree_maps(maps.size());
+    baker.bake(st, 4, 1, maps);  // vertex 4: the floor's centre, normal +Y
+    bake::bake_maps_embree(scene, embree, st, 4, 1, embree_maps);
+    uint32_t misses = 0, differ = 0;
+    for (size_t x = 0; x < maps.size(); ++x) {
+      misses += maps[x] == 0.0f;
+      differ += std::abs(maps[x] - embree_maps[x]) > 1e-5f * embree_maps[x];
+    }
+    EXPECT_EQ(misses, 0u) << "R " << r << ": rays left the closed box";
+    EXPECT_EQ(differ, 0u) << "R " << r << ": texels away from Embree's distance";
+  }
+}
+
 TEST_F(BakeMapsTest, BatchingDoesNotChangeTheMaps) {
   const Scene scene = load_gltf(test::scene_file("bunny_low.glb"));
-  const Bvh bvh = build_bvh(scene.positions, scene.triangles);
+  const Bvh bvh = build_bvh(scene.positions, scene.triangles, bake::bake_bvh_options());
   bake::MapBakeSettings st;
   st.resolution = 20;  // not a multiple of the 8x8 tile
   const uint32_t count = 37;
@@ -105,7 +147,7 @@ TEST_F(BakeMapsTest, BatchingDoesNotChangeTheMaps) {
 // maps at each resolution are a fresh baker's.
 TEST_F(BakeMapsTest, AnotherResolutionOnTheSameBakerGivesAFreshBakersMaps) {
   const Scene scene = load_gltf(test::scene_file("bunny_low.glb"));
-  const Bvh bvh = build_bvh(scene.positions, scene.triangles);
+  const Bvh bvh = build_bvh(scene.positions, scene.triangles, bake::bake_bvh_options());
   const uint32_t count = 16;
   bake::DeviceMapBaker reused(*context, scene, bvh);
   for (uint32_t r : {20u, 32u, 20u}) {
@@ -146,7 +188,7 @@ TEST(BakeTileCones, HoldEveryDirectionOfTheirTile) {
 // tests above would then fail too, but only where that record held the nearest surface.)
 TEST_F(BakeMapsTest, TileMasksKeepEveryRecordATilesRaysMeet) {
   const Scene scene = load_gltf(test::scene_file("paper_scene.glb"));
-  const Bvh bvh = build_bvh(scene.positions, scene.triangles);
+  const Bvh bvh = build_bvh(scene.positions, scene.triangles, bake::bake_bvh_options());
   vk::Allocator allocator(*context);
   vk::PipelineCache pipelines(*context);
   graph::GraphExecutor executor(*context, allocator, pipelines);

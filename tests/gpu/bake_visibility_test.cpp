@@ -94,7 +94,7 @@ class BakeVisibilityTest : public GpuTest {};
 
 TEST_F(BakeVisibilityTest, ChainedAfterBakeMapsMatchesTheHostOnTheBunny) {
   const Scene scene = load_gltf(test::scene_file("bunny_low.glb"));
-  const Bvh bvh = build_bvh(scene.positions, scene.triangles);
+  const Bvh bvh = build_bvh(scene.positions, scene.triangles, bake::bake_bvh_options());
   vk::Allocator allocator(*context);
   vk::PipelineCache pipelines(*context);
   graph::GraphExecutor executor(*context, allocator, pipelines);

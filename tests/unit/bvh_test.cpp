@@ -8,9 +8,11 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <bit>
 #include <cmath>
 #include <cstring>
+#include <functional>
 #include <limits>
 #include <random>
 #include <string>
@@ -166,25 +168,56 @@ Problems check_bvh(const Bvh& bvh, std::span<const glm::vec3> positions, std::sp
       shape.max_depth = std::max(shape.max_depth, e.depth + 1);
       if (count > max_leaf)
         p.add("node {}: the {} leaf holds {} triangles, more than {}", e.node, side_name, count, max_leaf);
-      if (uint64_t(index) + count > bvh.triangles.size()) {
-        p.add("node {}: the {} leaf's triangles [{}, {}) run past the {} in the buffer", e.node, side_name, index,
-              uint64_t(index) + count, bvh.triangles.size());
+      // With triangle pairs a leaf's entries are pairs, two triangle slots each.
+      const uint32_t per_entry = options.triangle_pairs ? 2u : 1u;
+      if ((uint64_t(index) + count) * per_entry > bvh.triangles.size()) {
+        p.add("node {}: the {} leaf's entries [{}, {}) run past the {} triangle slots in the buffer", e.node, side_name,
+              index, uint64_t(index) + count, bvh.triangles.size());
         continue;
       }
-      for (uint32_t slot = index; slot < index + count; ++slot) {
+      for (uint32_t slot = index * per_entry; slot < (index + count) * per_entry; ++slot) {
         if (slot_seen[slot]++) p.add("triangle slot {} belongs to two leaves", slot);
         const gpu::BvhTriangle& t = bvh.triangles[slot];
         const uint32_t id = scene_id(t);
+        const bool second = options.triangle_pairs && slot % 2 == 1;
+        if (second) {
+          // (a, c, d) after (a, b, c): the shared edge's ends are the first triangle's.
+          const gpu::BvhTriangle& first = bvh.triangles[slot - 1];
+          if (std::memcmp(&t.v0, &first.v0, 12) != 0 || std::memcmp(&t.v1, &first.v2, 12) != 0)
+            p.add("triangle slot {}: the pair's second triangle does not start with the first's a and c", slot);
+          if (id == SGB_BVH_INVALID) {
+            if (std::memcmp(&t.v2, &t.v1, 12) != 0) p.add("triangle slot {}: a lone triangle's filler has d != c", slot);
+            if (!splits && !box.contains(glm::vec3(t.v2)))
+              p.add("node {}: the {} leaf's box {} misses vertex d of slot {}", e.node, side_name, box.describe(), slot);
+            continue;
+          }
+        }
         if (id >= triangles.size()) {
           p.add("triangle slot {} names scene triangle {}, past the {} triangles", slot, id, triangles.size());
           continue;
         }
         const glm::vec3 v[3] = {positions[triangles[id].x], positions[triangles[id].y], positions[triangles[id].z]};
         const glm::vec3 stored[3] = {glm::vec3(t.v0), glm::vec3(t.v1), glm::vec3(t.v2)};
-        for (int k = 0; k < 3; ++k)
-          if (std::memcmp(&v[k], &stored[k], sizeof(glm::vec3)) != 0)
-            p.add("triangle slot {} (scene triangle {}): vertex {} is {}, the scene has {}", slot, id, k, str(stored[k]),
-                  str(v[k]));
+        if (options.triangle_pairs) {
+          // A pair's triangles are the scene's, rotated (the first) or in any order (the second).
+          bool same = false;
+          for (int r = 0; r < 3 && !same; ++r)
+            for (int mirror = 0; mirror < (second ? 2 : 1) && !same; ++mirror) {
+              same = true;
+              for (int k = 0; k < 3; ++k) {
+                const int from = mirror ? (r + 3 - k) % 3 : (r + k) % 3;
+                same = same && std::memcmp(&v[from], &stored[k], sizeof(glm::vec3)) == 0;
+              }
+            }
+          if (!same)
+            p.add("triangle slot {} (scene triangle {}): vertices {} {} {}, the scene has {} {} {}", slot, id,
+                  str(stored[0]), str(stored[1]), str(stored[2]), str(v[0]), str(v[1]), str(v[2]));
+        } else {
+          for (int k = 0; k < 3; ++k)
+            if (std::memcmp(&v[k], &stored[k], sizeof(glm::vec3)) != 0)
+              p.add("triangle slot {} (scene triangle {}): vertex {} is {}, the scene has {}", slot, id, k, str(stored[k]),
+                    str(v[k]));
+        }
         if (t.v1.w != 0.0f || t.v2.w != 0.0f) p.add("triangle slot {}: the v1.w / v2.w padding is not zero", slot);
         // Without spatial splits a leaf holds whole triangles: its box covers all three vertices.
         if (!splits)
@@ -235,8 +268,17 @@ Problems check_bvh(const Bvh& bvh, std::span<const glm::vec3> positions, std::sp
   // The stats say what the tree holds.
   const BvhStats& st = bvh.stats;
   if (st.node_count != bvh.nodes.size()) p.add("stats.node_count {} != {} nodes", st.node_count, bvh.nodes.size());
-  if (st.triangle_references != bvh.triangles.size())
+  if (options.triangle_pairs) {
+    uint32_t real = 0;
+    for (size_t i = 0; i < bvh.triangles.size(); ++i) real += scene_id(bvh.triangles[i]) != SGB_BVH_INVALID;
+    if (st.triangle_references != real)
+      p.add("stats.triangle_references {} != {} triangles (not fillers) in the buffer", st.triangle_references, real);
+    if (st.pair_references * 2 != bvh.triangles.size())
+      p.add("stats.pair_references {} != {} pair slots in the buffer", st.pair_references, bvh.triangles.size() / 2);
+    if (!bvh.triangle_pairs) p.add("the BVH does not say it holds pairs");
+  } else if (st.triangle_references != bvh.triangles.size()) {
     p.add("stats.triangle_references {} != {} triangles in the buffer", st.triangle_references, bvh.triangles.size());
+  }
   if (st.leaf_count != shape.leaves) p.add("stats.leaf_count {} != {} leaves in the tree", st.leaf_count, shape.leaves);
   if (st.max_depth != shape.max_depth) p.add("stats.max_depth {} != {} measured", st.max_depth, shape.max_depth);
   if (!(st.sah_cost > 0.0 && std::isfinite(st.sah_cost)))
@@ -282,11 +324,15 @@ void build_and_check(std::span<const glm::vec3> positions, std::span<const glm::
   TreeShape shape;
   const Problems p = check_bvh(bvh, positions, triangles, options, &shape);
   EXPECT_EQ(p.count, 0u) << p.describe();
+  // The leaf entries: triangles, or pairs (as many as pair_triangles made).
+  const size_t entries = options.triangle_pairs ? pair_triangles(positions, triangles).vertices.size() : triangles.size();
+  const size_t references = options.triangle_pairs ? bvh.stats.pair_references : bvh.triangles.size();
   if (options.quality == BvhQuality::High) {
-    EXPECT_GE(bvh.triangles.size(), triangles.size());
-    EXPECT_LE(double(bvh.triangles.size()), double(triangles.size()) * options.split_capacity + 0.5);
+    EXPECT_GE(references, entries);
+    EXPECT_LE(double(references), double(entries) * options.split_capacity + 0.5);
   } else {
-    EXPECT_EQ(bvh.triangles.size(), triangles.size());
+    EXPECT_EQ(references, entries);
+    EXPECT_EQ(bvh.stats.triangle_references, triangles.size());
   }
   std::cout << fmt::format("  {} (quality {}, leaf <= {}): {} triangles, {} nodes, {} leaves, {} references, depth {}, "
                            "SAH cost {:.2f}, {:.1f} ms\n",
@@ -300,10 +346,11 @@ const Scene& paper_scene() {
   return scene;
 }
 
-BvhBuildOptions options(BvhQuality quality, uint32_t max_leaf = 4) {
+BvhBuildOptions options(BvhQuality quality, uint32_t max_leaf = 4, bool pairs = false) {
   BvhBuildOptions o;
   o.quality = quality;
   o.max_leaf_size = max_leaf;
+  o.triangle_pairs = pairs;
   return o;
 }
 
@@ -320,6 +367,12 @@ TEST(BvhBuild, PaperSceneMediumQualityLeafBoxesHoldWholeTriangles) {
   build_and_check(s.positions, s.triangles, options(BvhQuality::Medium), "paper scene");
 }
 
+TEST(BvhBuild, PaperSceneTrianglePairsCoverEveryTriangle) {
+  const Scene& s = paper_scene();
+  for (BvhQuality q : {BvhQuality::Medium, BvhQuality::High})
+    build_and_check(s.positions, s.triangles, options(q, 2, true), "paper scene, triangle pairs");
+}
+
 TEST(BvhBuild, PaperSceneLowQuality) {
   const Scene& s = paper_scene();
   build_and_check(s.positions, s.triangles, options(BvhQuality::Low), "paper scene");
@@ -329,7 +382,9 @@ TEST(BvhBuild, ProceduralSceneAllQualitiesAndLeafSizes) {
   const raysets::TriangleSoup s = raysets::procedural_scene();
   for (BvhQuality q : {BvhQuality::Low, BvhQuality::Medium, BvhQuality::High})
     for (uint32_t leaf : {1u, 4u, SGB_BVH_MAX_LEAF})
-      build_and_check(s.positions, s.triangles, options(q, leaf), "procedural scene");
+      for (bool pairs : {false, true})
+        build_and_check(s.positions, s.triangles, options(q, leaf, pairs),
+                        pairs ? "procedural scene, triangle pairs" : "procedural scene");
 }
 
 TEST(BvhBuild, LeafSizeAboveTheLayoutsLimitIsClamped) {
@@ -403,6 +458,32 @@ TEST(BvhBuild, CheckerReportsBrokenTrees) {
   }
 }
 
+// The pair checks of check_bvh fail on broken pairs.
+TEST(BvhBuild, CheckerReportsBrokenPairs) {
+  const raysets::TriangleSoup s = raysets::procedural_scene(16);
+  const BvhBuildOptions o = options(BvhQuality::Medium, 2, true);
+  const Bvh good = build_bvh(s.positions, s.triangles, o);
+  ASSERT_EQ(check_bvh(good, s.positions, s.triangles, o).count, 0u);
+  size_t paired = SIZE_MAX, lone = SIZE_MAX;
+  for (size_t i = 1; i < good.triangles.size(); i += 2)
+    (scene_id(good.triangles[i]) == SGB_BVH_INVALID ? lone : paired) = i;
+  ASSERT_NE(paired, SIZE_MAX);
+  ASSERT_NE(lone, SIZE_MAX);
+  const std::pair<const char*, std::function<void(Bvh&)>> corruptions[] = {
+      {"a pair's d moved", [&](Bvh& b) { b.triangles[paired].v2.y += 1e-3f; }},
+      {"a pair's second triangle starting elsewhere", [&](Bvh& b) { b.triangles[paired].v0 = b.triangles[paired - 1].v1; }},
+      {"a filler with d != c", [&](Bvh& b) { b.triangles[lone].v2.x += 1.0f; }},
+      {"a filler given a real id", [&](Bvh& b) { b.triangles[lone].v0.w = std::bit_cast<float>(0u); }},
+      {"the flag off", [&](Bvh& b) { b.triangle_pairs = false; }},
+  };
+  for (const auto& [what, apply] : corruptions) {
+    SCOPED_TRACE(what);
+    Bvh bad = good;
+    apply(bad);
+    EXPECT_GT(check_bvh(bad, s.positions, s.triangles, o).count, 0u);
+  }
+}
+
 // ---- Adversarial soups -------------------------------------------------------------------------
 
 TEST(BvhBuild, CoincidentAndDegenerateTriangles) {
@@ -415,7 +496,8 @@ TEST(BvhBuild, CoincidentAndDegenerateTriangles) {
   for (int i = 0; i < 100; ++i) tris.push_back({4, 5, 6});
   tris.push_back({0, 4, 2});
   tris.push_back({1, 6, 3});
-  for (BvhQuality q : {BvhQuality::Medium, BvhQuality::High}) build_and_check(pos, tris, options(q), "coincident soup");
+  for (BvhQuality q : {BvhQuality::Medium, BvhQuality::High})
+    for (bool pairs : {false, true}) build_and_check(pos, tris, options(q, 4, pairs), "coincident soup");
 }
 
 TEST(BvhBuild, FlatSceneWithAZeroExtentAxis) {
@@ -431,7 +513,8 @@ TEST(BvhBuild, FlatSceneWithAZeroExtentAxis) {
       tris.push_back({a, a + n + 1, a + n + 2});
       tris.push_back({a, a + n + 2, a + 1});
     }
-  for (BvhQuality q : {BvhQuality::Medium, BvhQuality::High}) build_and_check(pos, tris, options(q), "flat grid");
+  for (BvhQuality q : {BvhQuality::Medium, BvhQuality::High})
+    for (bool pairs : {false, true}) build_and_check(pos, tris, options(q, 4, pairs), "flat grid");
 }
 
 TEST(BvhBuild, RandomSoupsOfEveryFewTriangleCount) {
@@ -446,9 +529,10 @@ TEST(BvhBuild, RandomSoupsOfEveryFewTriangleCount) {
       for (int k = 0; k < 3; ++k) pos.push_back(c + glm::vec3(u(rng), u(rng), u(rng)));
       tris.push_back({3 * i, 3 * i + 1, 3 * i + 2});
     }
-    for (BvhQuality q : {BvhQuality::Medium, BvhQuality::High}) {
-      SCOPED_TRACE(fmt::format("{} random triangles", count));
-      const BvhBuildOptions o = options(q);
+    for (int variant = 0; variant < 4; ++variant) {
+      const BvhQuality q = variant % 2 ? BvhQuality::High : BvhQuality::Medium;
+      SCOPED_TRACE(fmt::format("{} random triangles, {}", count, variant >= 2 ? "pairs" : "triangles"));
+      const BvhBuildOptions o = options(q, 4, variant >= 2);
       const Bvh bvh = build_bvh(pos, tris, o);
       const Problems p = check_bvh(bvh, pos, tris, o);
       EXPECT_EQ(p.count, 0u) << p.describe();
@@ -685,6 +769,137 @@ TEST(BvhQuantization, DecodedBoxesNeverShrinkAtALargeOffset) {
       }
     EXPECT_EQ(p.count, 0u) << p.describe();
   }
+}
+
+// ---- Triangle pairs ------------------------------------------------------------------------------
+
+// What pair_triangles must give: every scene triangle once; (a, b, c) a rotation of the first
+// triangle's own indices with the shared edge (c, a); (a, c, d) the second's vertices (by
+// position); a lone triangle as (a, b, c, c) with the id SGB_BVH_INVALID.
+Problems check_pairs(const TrianglePairs& pairs, std::span<const glm::vec3> positions, std::span<const glm::uvec3> triangles) {
+  Problems p;
+  if (pairs.vertices.size() != pairs.ids.size()) p.add("{} vertex entries, {} id entries", pairs.vertices.size(), pairs.ids.size());
+  std::vector<int> seen(triangles.size(), 0);
+  const auto same_set = [&](std::array<uint32_t, 3> x, glm::uvec3 t) {
+    std::array<glm::vec3, 3> a = {positions[x[0]], positions[x[1]], positions[x[2]]};
+    std::array<glm::vec3, 3> b = {positions[t.x], positions[t.y], positions[t.z]};
+    const auto less = [](const glm::vec3& u, const glm::vec3& v) {
+      return u.x != v.x ? u.x < v.x : (u.y != v.y ? u.y < v.y : u.z < v.z);
+    };
+    std::sort(a.begin(), a.end(), less);
+    std::sort(b.begin(), b.end(), less);
+    return a == b;
+  };
+  for (size_t i = 0; i < std::min(pairs.vertices.size(), pairs.ids.size()); ++i) {
+    const glm::uvec4 q = pairs.vertices[i];
+    const glm::uvec2 id = pairs.ids[i];
+    if (id.x >= triangles.size()) {
+      p.add("pair {}: first id {} past the {} triangles", i, id.x, triangles.size());
+      continue;
+    }
+    ++seen[id.x];
+    const glm::uvec3 t = triangles[id.x];
+    const bool rotation = (q.x == t.y && q.y == t.z && q.z == t.x) || (q.x == t.z && q.y == t.x && q.z == t.y) ||
+                          (q.x == t.x && q.y == t.y && q.z == t.z);
+    if (!rotation) p.add("pair {}: ({}, {}, {}) is not a rotation of triangle {}'s indices", i, q.x, q.y, q.z, id.x);
+    if (id.y == SGB_BVH_INVALID) {
+      if (q.w != q.z) p.add("pair {}: a lone triangle with d = {} != c = {}", i, q.w, q.z);
+      continue;
+    }
+    if (id.y >= triangles.size() || id.y == id.x) {
+      p.add("pair {}: second id {} (first {})", i, id.y, id.x);
+      continue;
+    }
+    ++seen[id.y];
+    if (!same_set({q.x, q.z, q.w}, triangles[id.y]))
+      p.add("pair {}: (a, c, d) = ({}, {}, {}) is not triangle {}'s vertices", i, q.x, q.z, q.w, id.y);
+  }
+  for (size_t t = 0; t < triangles.size(); ++t)
+    if (seen[t] != 1) p.add("triangle {} is in {} pairs", t, seen[t]);
+  return p;
+}
+
+TEST(TrianglePairs, AGridPairsEveryTriangleAcrossAnEdge) {
+  std::vector<glm::vec3> pos;
+  std::vector<glm::uvec3> tris;
+  const uint32_t n = 12;
+  for (uint32_t z = 0; z <= n; ++z)
+    for (uint32_t x = 0; x <= n; ++x) pos.push_back({float(x), 0.0f, float(z) * 0.5f});
+  for (uint32_t z = 0; z < n; ++z)
+    for (uint32_t x = 0; x < n; ++x) {
+      const uint32_t a = z * (n + 1) + x;
+      tris.push_back({a, a + n + 1, a + n + 2});
+      tris.push_back({a, a + n + 2, a + 1});
+    }
+  const TrianglePairs pairs = pair_triangles(pos, tris);
+  const Problems p = check_pairs(pairs, pos, tris);
+  EXPECT_EQ(p.count, 0u) << p.describe();
+  EXPECT_EQ(pairs.vertices.size(), size_t(n) * n) << "each cell's two triangles make one pair";
+}
+
+TEST(TrianglePairs, SplitVerticesAtASeamStillPair) {
+  // One quad whose two triangles share no index, only the positions of their diagonal.
+  const std::vector<glm::vec3> pos = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 0, 0}, {1, 1, 0}, {0, 1, 0}};
+  const std::vector<glm::uvec3> tris = {{0, 1, 2}, {3, 4, 5}};
+  const TrianglePairs pairs = pair_triangles(pos, tris);
+  EXPECT_EQ(check_pairs(pairs, pos, tris).count, 0u) << check_pairs(pairs, pos, tris).describe();
+  ASSERT_EQ(pairs.vertices.size(), 1u);
+  EXPECT_EQ(pos[pairs.vertices[0].w], glm::vec3(0, 1, 0)) << "d is the second triangle's corner off the diagonal";
+}
+
+TEST(TrianglePairs, FoldedDegenerateAndNonManifoldTrianglesStayAloneWhereTheyMust) {
+  // Two triangles folded at a right angle along their edge (the pair's box would be a cube, more
+  // than the two flat boxes together), a triangle with a repeated index on a real triangle's edge,
+  // and three triangles on one edge (the flat two pair, the third stays alone).
+  const std::vector<glm::vec3> pos = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1},  // 0-3: the fold
+                                      {5, 0, 0}, {6, 0, 0}, {5.5f, 1, 0},              // 4-6
+                                      {10, 0, 0}, {11, 0, 0}, {10.5f, 1, 0}, {10.5f, -1, 0}, {10.5f, 0, 0.01f}};
+  const std::vector<glm::uvec3> tris = {{0, 1, 2}, {0, 2, 3}, {4, 5, 6}, {4, 5, 5}, {7, 8, 9}, {8, 7, 10}, {7, 8, 11}};
+  const TrianglePairs pairs = pair_triangles(pos, tris);
+  const Problems p = check_pairs(pairs, pos, tris);
+  EXPECT_EQ(p.count, 0u) << p.describe();
+  std::vector<glm::uvec2> made;
+  for (const glm::uvec2& id : pairs.ids)
+    if (id.y != SGB_BVH_INVALID) made.push_back(glm::uvec2(std::min(id.x, id.y), std::max(id.x, id.y)));
+  ASSERT_EQ(made.size(), 1u) << "only the flat pair on the shared edge";
+  EXPECT_EQ(made[0], glm::uvec2(4, 5));
+  EXPECT_EQ(pairs.vertices.size(), 6u);
+}
+
+TEST(TrianglePairs, PaperSceneMostlyPairs) {
+  const Scene& s = paper_scene();
+  const TrianglePairs pairs = pair_triangles(s.positions, s.triangles);
+  const Problems p = check_pairs(pairs, s.positions, s.triangles);
+  EXPECT_EQ(p.count, 0u) << p.describe();
+  const size_t paired = 2 * (s.triangles.size() - pairs.vertices.size());
+  std::printf("paper scene: %zu triangles, %zu pairs (%.1f%% of the triangles paired)\n", s.triangles.size(),
+              pairs.vertices.size(), 100.0 * double(paired) / double(s.triangles.size()));
+  EXPECT_GT(paired, s.triangles.size() * 8 / 10) << "closed meshes pair almost every triangle";
+}
+
+// bvh_rotated_triangle_pairs: leaf entry i three times, rotation k with the components in the
+// order (k + 1, k + 2, k) mod 3, packed a.xyz b.x | b.yz c.xy | c.z d.xyz.
+TEST(BvhRotatedTrianglePairs, HoldEachPairsFourVerticesInTheThreeCyclicOrders) {
+  const Scene& s = paper_scene();
+  BvhBuildOptions o;
+  o.triangle_pairs = true;
+  o.max_leaf_size = 2;
+  const Bvh bvh = build_bvh(s.positions, s.triangles, o);
+  const std::vector<gpu::BvhTriangle> rotated = bvh_rotated_triangle_pairs(bvh);
+  ASSERT_EQ(rotated.size(), 3 * bvh.triangles.size() / 2);
+  for (size_t i = 0; i < bvh.triangles.size() / 2; ++i) {
+    const gpu::BvhTriangle& first = bvh.triangles[2 * i];
+    const glm::vec4 v[4] = {first.v0, first.v1, first.v2, bvh.triangles[2 * i + 1].v2};
+    for (int k = 0; k < 3; ++k) {
+      const gpu::BvhTriangle& r = rotated[3 * i + size_t(k)];
+      const float words[12] = {r.v0.x, r.v0.y, r.v0.z, r.v0.w, r.v1.x, r.v1.y, r.v1.z, r.v1.w, r.v2.x, r.v2.y, r.v2.z, r.v2.w};
+      for (int vertex = 0; vertex < 4; ++vertex)
+        for (int c = 0; c < 3; ++c)
+          ASSERT_EQ(words[3 * vertex + c], v[vertex][(k + 1 + c) % 3]) << "entry " << i << ", rotation " << k << ", vertex "
+                                                                        << vertex << ", component " << c;
+    }
+  }
+  EXPECT_THROW(bvh_rotated_triangle_pairs(build_bvh(s.positions, s.triangles)), Error);
 }
 
 // bvh_rotated_triangles: triangle i three times, rotation k with the components in the order
