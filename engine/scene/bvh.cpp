@@ -288,6 +288,7 @@ std::vector<gpu::BvhTriangle> bvh_rotated_triangle_pairs(const Bvh& bvh) {
 }
 
 TrianglePairs pair_triangles(std::span<const glm::vec3> positions, std::span<const glm::uvec3> triangles) {
+  check_input(positions, triangles);
   // Weld: one id per distinct position (bit pattern), so that seams with split vertices pair too.
   std::vector<uint32_t> weld(positions.size());
   {

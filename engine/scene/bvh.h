@@ -63,9 +63,10 @@ std::vector<gpu::BvhTriangle> bvh_rotated_triangle_pairs(const Bvh& bvh);
 // Triangles that share an edge, matched greedily in index order (vertices welded by exact position;
 // the partner across an edge that gives the smallest box, and only when that box's surface is no
 // more than the two triangles' boxes together): entry (a, b, c, d) is triangles (a, b, c) and
-// (a, c, d) as position indices, both a cyclic rotation of the scene triangle's own order, and
-// `ids` their scene triangle ids; a triangle left alone is (a, b, c, c) with the second id
-// SGB_BVH_INVALID. Every triangle appears exactly once.
+// (a, c, d) as position indices (the first a rotation of its scene triangle's order, the second
+// in either winding: both faces count), and `ids` their scene triangle ids; degenerate triangles
+// (a repeated vertex after welding) stay alone. A triangle left alone is (a, b, c, c), second id
+// SGB_BVH_INVALID. Every triangle appears exactly once. Bad input: as build_bvh.
 struct TrianglePairs {
   std::vector<glm::uvec4> vertices;
   std::vector<glm::uvec2> ids;
