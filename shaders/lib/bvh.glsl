@@ -90,30 +90,43 @@ vec3 sgb_offset_ray_origin(vec3 p, vec3 ng) {
               abs(p.z) < origin ? p.z + float_scale * ng.z : p_i.z);
 }
 
-// Woop et al.'s test. On a hit closer than t_max, updates t_max and returns the barycentrics of
-// v1 and v2 in uv (Embree's u, v).
-// The test after the translation: a, b, c are the vertices minus the origin with the components
+// Woop et al.'s test, in pieces that the triangle and the pair tests share. A vertex already
+// translated to the origin and rotated to (kx, ky, kz), sheared into the ray's 2D space:
+vec2 sgb_sheared(SgbRayQuery q, vec3 p) {
+  precise float x = p.x - q.shear.x * p.z;
+  precise float y = p.y - q.shear.y * p.z;
+  return vec2(x, y);
+}
+// The edge function of the sheared edge p -> q, exactly -sgb_edge(q, p) (no FMA contraction): an
+// edge shared by two triangles gives opposite values in both, so no ray slips between them.
+float sgb_edge(vec2 p, vec2 q) {
+  precise float e = q.x * p.y - q.y * p.x;
+  return e;
+}
+// True when the ray passes through the triangle whose edge functions are u, v, w (either face, or
+// on an edge).
+bool sgb_edges_inside(float u, float v, float w) {
+  return !((u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0));
+}
+// The hit distance times the determinant u + v + w, from the vertices' unsheared z.
+float sgb_scaled_distance(SgbRayQuery q, float u, float v, float w, float az, float bz, float cz) {
+  return u * (q.shear.z * az) + v * (q.shear.z * bz) + w * (q.shear.z * cz);
+}
+
+// The triangle test. On a hit closer than t_max, updates t_max and returns the barycentrics of v1
+// and v2 in uv (Embree's u, v). a, b, c are the vertices minus the origin with the components
 // already in the order (kx, ky, kz).
 bool sgb_ray_sheared_triangle(SgbRayQuery q, vec3 a, vec3 b, vec3 c, inout float t_max, out vec2 uv) {
-  precise float ax = a.x - q.shear.x * a.z;
-  precise float ay = a.y - q.shear.y * a.z;
-  precise float bx = b.x - q.shear.x * b.z;
-  precise float by = b.y - q.shear.y * b.z;
-  precise float cx = c.x - q.shear.x * c.z;
-  precise float cy = c.y - q.shear.y * c.z;
-  precise float u = cx * by - cy * bx;
-  precise float v = ax * cy - ay * cx;
-  precise float w = bx * ay - by * ax;
+  vec2 a2 = sgb_sheared(q, a), b2 = sgb_sheared(q, b), c2 = sgb_sheared(q, c);
+  float u = sgb_edge(b2, c2);
+  float v = sgb_edge(c2, a2);
+  float w = sgb_edge(a2, b2);
   uv = vec2(0.0);
-  if ((u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0)) return false;
+  if (!sgb_edges_inside(u, v, w)) return false;
   float det = u + v + w;
   if (det == 0.0) return false;
-  float az = q.shear.z * a.z;
-  float bz = q.shear.z * b.z;
-  float cz = q.shear.z * c.z;
-  float t_scaled = u * az + v * bz + w * cz;
   float inv_det = 1.0 / det;
-  float t = t_scaled * inv_det;
+  float t = sgb_scaled_distance(q, u, v, w, a.z, b.z, c.z) * inv_det;
   if (!(t > q.t_min && t < t_max)) return false;
   t_max = t;
   uv = vec2(v, w) * inv_det;
@@ -215,34 +228,21 @@ bool sgb_bvh_ray_pair(SgbRayQuery q, BvhTriangle p, inout float t_max) {
   precise vec3 b = vec3(p.v0.w, p.v1.xy) - q.rotated_origin;
   precise vec3 c = vec3(p.v1.zw, p.v2.x) - q.rotated_origin;
   precise vec3 d = p.v2.yzw - q.rotated_origin;
-  precise float ax = a.x - q.shear.x * a.z;
-  precise float ay = a.y - q.shear.y * a.z;
-  precise float bx = b.x - q.shear.x * b.z;
-  precise float by = b.y - q.shear.y * b.z;
-  precise float cx = c.x - q.shear.x * c.z;
-  precise float cy = c.y - q.shear.y * c.z;
-  precise float dx = d.x - q.shear.x * d.z;
-  precise float dy = d.y - q.shear.y * d.z;
-  precise float e_bc = cx * by - cy * bx;
-  precise float e_ca = ax * cy - ay * cx;
-  precise float e_ab = bx * ay - by * ax;
-  precise float e_cd = dx * cy - dy * cx;
-  precise float e_da = ax * dy - ay * dx;
+  vec2 a2 = sgb_sheared(q, a), b2 = sgb_sheared(q, b), c2 = sgb_sheared(q, c), d2 = sgb_sheared(q, d);
+  float e_bc = sgb_edge(b2, c2);
+  float e_ca = sgb_edge(c2, a2);
+  float e_ab = sgb_edge(a2, b2);
+  float e_cd = sgb_edge(c2, d2);
+  float e_da = sgb_edge(d2, a2);
   float e_ac = -e_ca;
-  float az = q.shear.z * a.z;
-  float bz = q.shear.z * b.z;
-  float cz = q.shear.z * c.z;
-  float dz = q.shear.z * d.z;
   // (a, b, c): u, v, w = e_bc, e_ca, e_ab; (a, c, d): e_cd, e_da, e_ac.
-  bool out1 = (e_bc < 0.0 || e_ca < 0.0 || e_ab < 0.0) && (e_bc > 0.0 || e_ca > 0.0 || e_ab > 0.0);
-  bool out2 = (e_cd < 0.0 || e_da < 0.0 || e_ac < 0.0) && (e_cd > 0.0 || e_da > 0.0 || e_ac > 0.0);
   float det1 = e_bc + e_ca + e_ab;
   float det2 = e_cd + e_da + e_ac;
-  float t1 = (e_bc * az + e_ca * bz + e_ab * cz) * (1.0 / det1);
-  float t2 = (e_cd * az + e_da * cz + e_ac * dz) * (1.0 / det2);
-  bool hit1 = !out1 && det1 != 0.0 && t1 > q.t_min && t1 < t_max;
+  float t1 = sgb_scaled_distance(q, e_bc, e_ca, e_ab, a.z, b.z, c.z) * (1.0 / det1);
+  float t2 = sgb_scaled_distance(q, e_cd, e_da, e_ac, a.z, c.z, d.z) * (1.0 / det2);
+  bool hit1 = sgb_edges_inside(e_bc, e_ca, e_ab) && det1 != 0.0 && t1 > q.t_min && t1 < t_max;
   float t = hit1 ? t1 : t_max;
-  bool hit2 = !out2 && det2 != 0.0 && t2 > q.t_min && t2 < t;
+  bool hit2 = sgb_edges_inside(e_cd, e_da, e_ac) && det2 != 0.0 && t2 > q.t_min && t2 < t;
   t_max = hit2 ? t2 : t;
   return hit1 || hit2;
 }
