@@ -12,7 +12,9 @@
 
 namespace sgb {
 
-// The BVH alone: node and triangle texel buffers (what every pass that traces rays binds).
+// The BVH alone: node and triangle texel buffers (what every pass that traces rays binds). A BVH
+// built with triangle_pairs has leaves of pairs, which only bake-maps traces (it reads its own pair
+// table and this buffer's nodes); the other passes' traversals would misread its leaves.
 class DeviceBvh {
  public:
   DeviceBvh(graph::GraphExecutor& executor, const Bvh& bvh);
