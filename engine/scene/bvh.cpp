@@ -179,9 +179,12 @@ struct Flattener {
         const glm::vec4 a(in.positions[q.x], bits(id.x)), c(in.positions[q.z], 0.0f);
         bvh.triangles.push_back(gpu::BvhTriangle{a, glm::vec4(in.positions[q.y], 0.0f), c});
         bvh.triangles.push_back(gpu::BvhTriangle{glm::vec4(glm::vec3(a), bits(id.y)), c, glm::vec4(in.positions[q.w], 0.0f)});
+        bvh.stats.triangle_references += id.y == SGB_BVH_INVALID ? 1u : 2u;
       }
+      bvh.stats.pair_references += leaf->count;
       return first;
     }
+    bvh.stats.triangle_references += leaf->count;
     const uint32_t first = uint32_t(bvh.triangles.size());
     for (uint32_t i = 0; i < leaf->count; ++i) {
       const uint32_t id = leaf->triangles[i];
@@ -287,8 +290,10 @@ std::vector<gpu::BvhTriangle> bvh_rotated_triangle_pairs(const Bvh& bvh) {
   return out;
 }
 
-TrianglePairs pair_triangles(std::span<const glm::vec3> positions, std::span<const glm::uvec3> triangles) {
-  check_input(positions, triangles);
+namespace {
+
+// pair_triangles on input already checked (build_bvh checks it first).
+TrianglePairs pair_checked_triangles(std::span<const glm::vec3> positions, std::span<const glm::uvec3> triangles) {
   // Weld: one id per distinct position (bit pattern), so that seams with split vertices pair too.
   std::vector<uint32_t> weld(positions.size());
   {
@@ -379,6 +384,13 @@ TrianglePairs pair_triangles(std::span<const glm::vec3> positions, std::span<con
   return out;
 }
 
+}  // namespace
+
+TrianglePairs pair_triangles(std::span<const glm::vec3> positions, std::span<const glm::uvec3> triangles) {
+  check_input(positions, triangles);
+  return pair_checked_triangles(positions, triangles);
+}
+
 std::vector<uint32_t> bvh_node_texels(const Bvh& bvh) {
   std::vector<uint32_t> out((sizeof(gpu::BvhHeader) + bvh.nodes.size() * sizeof(gpu::BvhNode)) / 4);
   std::memcpy(out.data(), &bvh.header, sizeof(gpu::BvhHeader));
@@ -451,7 +463,7 @@ Bvh build_bvh(std::span<const glm::vec3> positions, std::span<const glm::uvec3> 
   // One build primitive per triangle (or pair); spare capacity for the references spatial splits
   // create.
   TrianglePairs pairs;
-  if (options.triangle_pairs) pairs = pair_triangles(positions, triangles);
+  if (options.triangle_pairs) pairs = pair_checked_triangles(positions, triangles);
   const size_t primitives = options.triangle_pairs ? pairs.vertices.size() : triangles.size();
   const bool splits = options.quality == BvhQuality::High;
   const size_t capacity = splits ? size_t(double(primitives) * std::max(1.0f, options.split_capacity)) : primitives;
@@ -526,14 +538,6 @@ Bvh build_bvh(std::span<const glm::vec3> positions, std::span<const glm::uvec3> 
   bvh.bounds_min = scene_min;
   bvh.bounds_max = scene_max;
   bvh.stats.node_count = uint32_t(bvh.nodes.size());
-  if (options.triangle_pairs) {
-    bvh.stats.pair_references = uint32_t(bvh.triangles.size() / 2);
-    bvh.stats.triangle_references = 0;
-    for (size_t i = 1; i < bvh.triangles.size(); i += 2)
-      bvh.stats.triangle_references += std::bit_cast<uint32_t>(bvh.triangles[i].v0.w) == SGB_BVH_INVALID ? 1u : 2u;
-  } else {
-    bvh.stats.triangle_references = uint32_t(bvh.triangles.size());
-  }
   bvh.stats.build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   return bvh;
 }
