@@ -39,6 +39,7 @@ add_library(sgb_engine STATIC
   passes/sg_direct_pass.cpp
   passes/indirect_pass.cpp
   passes/screen_tiles.cpp
+  passes/antialias_pass.cpp
   scene/manifest.cpp
   scene/camera.cpp
   scene/camera_animation.cpp

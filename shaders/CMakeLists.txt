@@ -6,6 +6,9 @@ sgb_add_shader_library(sgb_shaders
     env_background.comp
     ray_cast.comp
     gbuffer.comp
+    gbuffer_aa.comp
+    aa_classify.comp
+    aa_accumulate.comp
     tonemap_preview.comp
     bake_maps.comp
     bake_tile_masks.comp

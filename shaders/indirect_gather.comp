@@ -15,6 +15,7 @@
 #include "lib/environment.glsl"
 #include "lib/camera.glsl"
 #include "lib/screen_tiles.glsl"
+#include "lib/antialias.glsl"
 
 layout(local_size_x = SGB_INDIRECT_GROUP_X, local_size_y = SGB_INDIRECT_GROUP_Y) in;
 layout(constant_id = SGB_INDIRECT_SPEC_OCTETS) const uint kOctets = 6u;
@@ -55,6 +56,10 @@ layout(binding = SGB_INDIRECT_BINDING_SPEC_LOBE, rgba32f) uniform readonly image
 layout(binding = SGB_INDIRECT_BINDING_SPEC_COLOR, rgba32f) uniform readonly image2D direct_spec_color;
 layout(std430, binding = SGB_INDIRECT_BINDING_QUEUE) buffer Queue { uvec4 queue_header; uvec4 queue[]; };
 layout(binding = SGB_INDIRECT_BINDING_MASK, r32ui) uniform writeonly uimage2D out_mask;
+// The screen's G-buffer at q (the glossy re-evaluation): the pixel's own images, except for the
+// stacked antialiasing sub-samples (shared/antialias.h), whose x_k are looked up on the base frame.
+layout(binding = SGB_INDIRECT_BINDING_SCREEN_GEOMETRIC, rgba32f) uniform readonly image2D screen_geometric;
+layout(binding = SGB_INDIRECT_BINDING_SCREEN_BARY, rgba32f) uniform readonly image2D screen_bary;
 layout(push_constant, std430) uniform Params { IndirectParams params; };
 
 #define SGB_BVH_GROUP_SIZE (SGB_INDIRECT_GROUP_X * SGB_INDIRECT_GROUP_Y)
@@ -145,7 +150,7 @@ vec3 corner_w;
 mat3 corner_frame[3];
 vec2 shift;
 vec3 cam_right, cam_up, cam_fwd;
-vec2 inv_size;
+vec2 inv_size, cam_offset;
 float inv_right2, inv_up2;
 float inv_samples;
 
@@ -251,8 +256,9 @@ void prepare_hit(inout GatherSample s) {
   if (z > 0.0) {
     float iz = 1.0 / z;
     float ndc_x = dot(dir, cam_right) * (iz * inv_right2), ndc_y = -dot(dir, cam_up) * (iz * inv_up2);
-    s.q = ivec2(floor((vec2(ndc_x, ndc_y) * 0.5 + 0.5) * vec2(params.width, params.height)));
-    s.on_screen = s.q.x >= 0 && s.q.y >= 0 && s.q.x < int(params.width) && s.q.y < int(params.height);
+    // The screen's pixel q whose sample (at the camera's sub-pixel offset) is nearest.
+    s.q = ivec2(floor((vec2(ndc_x, ndc_y) * 0.5 + 0.5) * vec2(params.width, params.screen_height) - cam_offset));
+    s.on_screen = s.q.x >= 0 && s.q.y >= 0 && s.q.x < int(params.width) && s.q.y < int(params.screen_height);
   }
 }
 
@@ -273,7 +279,7 @@ void finish_sample(uint k, GatherSample s, uvec4 lk, inout vec3 sum, inout uint 
     float tq = uintBitsToFloat(lk.x);
     // q's camera ray (sgb_camera_direction's) and the texel's normal (sgb_oct_decode's), each
     // normalised by one reciprocal square root; the facing test needs no unit normal.
-    vec2 ndc = (vec2(q) + 0.5) * inv_size * 2.0 - 1.0;
+    vec2 ndc = (vec2(q) + 0.5 + cam_offset) * inv_size * 2.0 - 1.0;
     vec3 ray = cam_fwd + ndc.x * cam_right - ndc.y * cam_up;
     vec3 pk = params.camera.eye.xyz + (tq * inversesqrt(dot(ray, ray))) * ray;
     vec2 e = unpackSnorm2x16(lk.y);
@@ -292,8 +298,8 @@ void finish_sample(uint k, GatherSample s, uvec4 lk, inout vec3 sum, inout uint 
         vec4 lobe = imageLoad(direct_spec_lobe, q);
         if (lobe.w > 0.0) {
           vec4 color = imageLoad(direct_spec_color, q);
-          uvec4 qt = scene_triangle(triangle_texels, floatBitsToUint(imageLoad(g_geometric, q).w));
-          vec2 quv = imageLoad(g_bary, q).xy;
+          uvec4 qt = scene_triangle(triangle_texels, floatBitsToUint(imageLoad(screen_geometric, q).w));
+          vec2 quv = imageLoad(screen_bary, q).xy;
           radiance += specular_toward(lobe.xyz, normalize(x - pk), color.rgb, lobe.w, color.a, qt.xyz,
                                       vec3(1.0 - quv.x - quv.y, quv));
         }
@@ -335,7 +341,7 @@ uvec4 lookup_texel(GatherSample s) {
   return lk;
 }
 
-void main() {
+void shade() {
   pixel = sgb_tile_pixel(uvec2(params.tile_x, params.tile_y), uvec2(SGB_INDIRECT_GROUP_X, SGB_INDIRECT_GROUP_Y));
   if (pixel.x >= int(params.width) || pixel.y >= int(params.height)) return;
   // Deferred, indirect-resolve writes direct + indirect; here only the screen's part.
@@ -401,7 +407,8 @@ void main() {
   cam_right = params.camera.right.xyz;
   cam_up = params.camera.up.xyz;
   cam_fwd = params.camera.forward.xyz;
-  inv_size = 1.0 / vec2(params.width, params.height);
+  inv_size = 1.0 / vec2(params.width, params.screen_height);
+  cam_offset = vec2(params.camera.right.w, params.camera.up.w);
   inv_right2 = 1.0 / dot(cam_right, cam_right);
   inv_up2 = 1.0 / dot(cam_up, cam_up);
   pixel_id = uint(pixel.y) * params.width + uint(pixel.x);
@@ -430,4 +437,12 @@ void main() {
   if (kStoreIndirect)
     imageStore(out_indirect, pixel, vec4(indirect, gather ? float(kFallback ? fell_back : lost) * inv_samples : idle_share));
   if (!kDeferred) imageStore(out_combined, pixel, vec4(direct.rgb + indirect, direct.a));
+}
+
+void main() {
+  ivec2 pixel = sgb_tile_pixel(uvec2(params.tile_x, params.tile_y), uvec2(SGB_INDIRECT_GROUP_X, SGB_INDIRECT_GROUP_Y));
+  bool skipped = SGB_AA_TILE_SKIPPED(g_geometric, pixel);
+  // A skipped tile's mask is read by indirect-resolve: no samples queued.
+  if (kDeferred && skipped) imageStore(out_mask, pixel, uvec4(0u));
+  for (uint once = skipped ? 1u : 0u; once < 1u; ++once) shade();
 }

@@ -23,6 +23,7 @@
 #include "lib/scene_texels.glsl"
 #include "lib/octahedral.glsl"
 #include "lib/screen_tiles.glsl"
+#include "lib/antialias.glsl"
 
 layout(local_size_x = SGB_SG_DIRECT_GROUP_X, local_size_y = SGB_SG_DIRECT_GROUP_Y) in;
 // The variant is compiled in (lavapipe runs both sides of every branch its lanes disagree on).
@@ -118,7 +119,7 @@ void add_lobe(uint k, vec2 vis, const uint kind) {
   }
 }
 
-void main() {
+void shade() {
   ivec2 pixel = sgb_tile_pixel(uvec2(params.tile_x, params.tile_y), uvec2(SGB_SG_DIRECT_GROUP_X, SGB_SG_DIRECT_GROUP_Y));
   if (pixel.x >= int(params.width) || pixel.y >= int(params.height)) return;
   vec4 ng_tri = kBackground ? vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID)) : imageLoad(g_geometric, pixel);
@@ -211,4 +212,10 @@ void main() {
     imageStore(out_lookup, pixel, uvec4(floatBitsToUint(length(x - params.camera.eye.xyz)), packSnorm2x16(sgb_oct_encode(n)),
                                         packHalf2x16(d.rg), packHalf2x16(vec2(d.b, 0.0))));
   }
+}
+
+void main() {
+  ivec2 pixel = sgb_tile_pixel(uvec2(params.tile_x, params.tile_y), uvec2(SGB_SG_DIRECT_GROUP_X, SGB_SG_DIRECT_GROUP_Y));
+  bool skipped = SGB_AA_TILE_SKIPPED(g_geometric, pixel);
+  for (uint once = skipped ? 1u : 0u; once < 1u; ++once) shade();
 }

@@ -11,6 +11,7 @@
 #include "shared/sg_direct.h"
 #include "lib/environment.glsl"
 #include "lib/screen_tiles.glsl"
+#include "lib/antialias.glsl"
 
 layout(local_size_x = SGB_SG_DIRECT_GROUP_X, local_size_y = SGB_SG_DIRECT_GROUP_Y) in;
 // 1: the tiles outside the geometry's screen rectangle (passes/screen_tiles.h): an empty mask only.
@@ -27,7 +28,7 @@ layout(push_constant, std430) uniform Params { SgDirectParams params; };
 #define SGB_BVH_GROUP_SIZE (SGB_SG_DIRECT_GROUP_X * SGB_SG_DIRECT_GROUP_Y)
 #include "lib/bvh.glsl"
 
-void main() {
+void shade() {
   ivec2 pixel = sgb_tile_pixel(uvec2(params.tile_x, params.tile_y), uvec2(SGB_SG_DIRECT_GROUP_X, SGB_SG_DIRECT_GROUP_Y));
   if (pixel.x >= int(params.width) || pixel.y >= int(params.height)) return;
   if (kBackground != 0u) {
@@ -62,4 +63,10 @@ void main() {
     }
   }
   imageStore(out_mask, pixel, uvec4(occluded, 0u, 0u, 0u));
+}
+
+void main() {
+  ivec2 pixel = sgb_tile_pixel(uvec2(params.tile_x, params.tile_y), uvec2(SGB_SG_DIRECT_GROUP_X, SGB_SG_DIRECT_GROUP_Y));
+  bool skipped = SGB_AA_TILE_SKIPPED(g_geometric, pixel);
+  for (uint once = skipped ? 1u : 0u; once < 1u; ++once) shade();
 }

@@ -89,13 +89,20 @@ std::string describe_speedup(const EqualError& eq) {
 
 // One setting of our renderer; the defaults are the renderer's (tools/direct_setup.h).
 struct Setting {
-  std::string factor = "default";  // the factor this point sweeps: N_s, N_D, R, K, interpolation, fallback
+  // The factor this point sweeps: N_s, N_D, R, K, interpolation, fallback, aa (antialiasing mode and
+  // S), accumulate (frames of a progressive still).
+  std::string factor = "default";
   uint32_t samples = 16, terms = 48, resolution = 128, lobes = 32;
   bool exact = false, fallback = true;
+  std::string aa = tools::DirectFlags{}.aa;
+  uint32_t pixel_samples = tools::DirectFlags{}.pixel_samples;
+  uint32_t accumulate = 1;  // frames averaged (render --accumulate)
 
+  std::string aa_text() const { return aa == "off" ? "aa off" : fmt::format("aa {} S {}", aa, pixel_samples); }
   std::string describe() const {
-    return fmt::format("N_s {}, N_D {}, R {}, K {}, {}, fallback {}", samples, terms, resolution, lobes,
-                       exact ? "exact" : "fast", fallback ? "on" : "off");
+    return fmt::format("N_s {}, N_D {}, R {}, K {}, {}, fallback {}, {}{}", samples, terms, resolution, lobes,
+                       exact ? "exact" : "fast", fallback ? "on" : "off", aa_text(),
+                       accumulate > 1 ? fmt::format(", {} frames accumulated", accumulate) : "");
   }
   // The swept value, short (the plot's labels).
   std::string value() const {
@@ -105,6 +112,8 @@ struct Setting {
     if (factor == "K") return fmt::format("K {}", lobes);
     if (factor == "interpolation") return exact ? "exact" : "fast";
     if (factor == "fallback") return fallback ? "fb on" : "fb off";
+    if (factor == "aa") return aa == "off" ? "aa off" : fmt::format("{} {}", aa == "adaptive" ? "adapt" : "unif", pixel_samples);
+    if (factor == "accumulate") return fmt::format("x{}", accumulate);
     return "default";
   }
   tools::DirectFlags flags(const tools::DirectFlags& base) const {
@@ -116,12 +125,16 @@ struct Setting {
     f.lobes = lobes;
     f.interpolation = exact ? "exact" : "fast";
     f.fallback = fallback ? "on" : "off";
+    f.aa = aa;
+    f.pixel_samples = pixel_samples;
     return f;
   }
 };
 
 struct Sweep {
   std::vector<uint32_t> samples, terms, resolutions, lobes;
+  std::vector<std::pair<std::string, uint32_t>> aa;  // (mode, S)
+  std::vector<uint32_t> accumulate;                   // frames
 };
 
 // The default first, then each factor's values other than the default's (the default's point is
@@ -145,6 +158,14 @@ std::vector<Setting> settings_of(const Sweep& sw) {
     if (v != def.lobes) add("K", [&](Setting& s) { s.lobes = v; });
   add("interpolation", [](Setting& s) { s.exact = true; });
   add("fallback", [](Setting& s) { s.fallback = false; });
+  for (const auto& [mode, S] : sw.aa)
+    if (mode != def.aa || S != def.pixel_samples)
+      add("aa", [&](Setting& s) {
+        s.aa = mode;
+        s.pixel_samples = S;
+      });
+  for (uint32_t v : sw.accumulate)
+    if (v != def.accumulate) add("accumulate", [&](Setting& s) { s.accumulate = v; });
   return out;
 }
 
@@ -193,7 +214,8 @@ std::string csv_number(double v, const char* spec = "{:.6e}") {
 const std::map<std::string, std::string>& factor_colors() {
   static const std::map<std::string, std::string> c = {
       {"N_s", "#1f77b4"},           {"N_D", "#ff7f0e"},      {"R", "#2ca02c"},      {"K", "#d62728"},
-      {"interpolation", "#9467bd"}, {"fallback", "#8c564b"}, {"default", "#000000"}};
+      {"interpolation", "#9467bd"}, {"fallback", "#8c564b"}, {"aa", "#e377c2"},
+      {"accumulate", "#17becf"},    {"default", "#000000"}};
   return c;
 }
 
@@ -256,9 +278,12 @@ int main(int argc, char** argv) {
     // took 243 s, R 128 / N_D 16 124 s (the maps are traced again for each N_D), R 64 53 s; R 32 instead
     // of 64 keeps the R factor for a fraction of that (and a wider contrast), so the quick run stays
     // well under 10 minutes even from scratch.
+    const std::vector<std::pair<std::string, uint32_t>> aa_sweep = {
+        {"off", 1}, {"adaptive", 2}, {"adaptive", 4}, {"adaptive", 8}, {"adaptive", 16}, {"uniform", 4}, {"uniform", 16}};
     const Sweep sweep =
-        quick ? Sweep{{2, 4, 8, 16, 32, 64}, {16, 48}, {32, 128}, {16, 32, 64}}
-              : Sweep{{1, 2, 4, 8, 16, 32, 64, 128}, {8, 16, 32, 48}, {32, 64, 128}, {8, 16, 32, 64, 128}};
+        quick ? Sweep{{2, 4, 8, 16, 32, 64}, {16, 48}, {32, 128}, {16, 32, 64}, aa_sweep, {4, 16}}
+              : Sweep{{1, 2, 4, 8, 16, 32, 64, 128}, {8, 16, 32, 48}, {32, 64, 128}, {8, 16, 32, 64, 128}, aa_sweep,
+                      {2, 4, 8, 16, 32}};
     const std::vector<Setting> settings = settings_of(sweep);
 
     // Bad input before any work: the output folder, the scene, every setting against the scene.
@@ -298,8 +323,8 @@ int main(int argc, char** argv) {
     const reference::ReferenceImage truth = reference::render_cached(*tracer, inputs, st, &rcache, m.name, &truth_hit);
     const double truth_noise = tools::truth_relmse_noise(truth);  // added to every measurement
     const std::string truth_line = fmt::format(
-        "the reference tracer, mode combined, {} spp, seed {:#x}, {} ({:.1f} s of tracing, {:.1f} s here); its own "
-        "noise adds relMSE ~{:.1e}",
+        "the reference tracer, mode combined, {} spp over each pixel's area (box filter: stratified sub-pixel "
+        "positions), seed {:#x}, {} ({:.1f} s of tracing, {:.1f} s here); its own noise adds relMSE ~{:.1e}",
         truth.spp, truth_seed, truth_hit ? "from the cache" : "rendered", truth.time_ms * 1e-3, seconds_since(t0),
         truth_noise);
     fmt::print("bench: truth: {}\n", truth_line);
@@ -412,20 +437,29 @@ int main(int argc, char** argv) {
       first_measurement = false;
       for (uint32_t w = 0; w < warmup + settle; ++w) renderer.render(fs);
       std::vector<double> times;
-      FrameResult last;
-      for (uint32_t f = 0; f < frames; ++f) {
-        last = renderer.render(fs);
+      ImageF last_radiance;
+      // An accumulated still is timed whole (all its frames' GPU time), fewer times.
+      const uint32_t repeats = s.accumulate > 1 ? std::max(1u, std::min(frames, 8u / std::min(s.accumulate, 8u))) : frames;
+      for (uint32_t f = 0; f < repeats; ++f) {
+        if (s.accumulate > 1) {
+          AccumulatedFrame acc = render_accumulated(renderer, fs, s.accumulate);
+          last_radiance = std::move(acc.radiance);
+          times.push_back(acc.gpu_ms);
+          continue;
+        }
+        FrameResult last = renderer.render(fs);
         double ms = last.report.gpu_total_ms;
         // Should a one-time pass still run here (it must not), keep it out of the frame's time.
         for (const graph::PassTiming& t : last.report.passes)
           if (t.name == "vertex-visibility") ms -= t.gpu_ms;
         times.push_back(ms);
+        last_radiance = std::move(*last.radiance);
       }
       Result r;
       r.setting = s;
       r.frame_median_ms = tools::median(times);
       r.frame_min_ms = *std::min_element(times.begin(), times.end());
-      const ImageF image = tools::rgb_of(*last.radiance);
+      const ImageF image = tools::rgb_of(last_radiance);
       r.surfaces = compare_images(image, truth.radiance, &truth.coverage);
       r.all = compare_images(image, truth.radiance);
       const BakeRecord& rec = bake_records.at({s.resolution, s.terms});
@@ -468,7 +502,8 @@ int main(int argc, char** argv) {
     const std::string cmd = command_line(argc, argv);
     const std::string our_time = fmt::format(
         "GPU frame time (report.gpu_total_ms, radiance readback included), median and minimum of {} frames after {} "
-        "warm-up frames; it excludes the bake and the one-time passes (pipeline compiles, vertex-visibility)",
+        "warm-up frames (an accumulated still: all its frames' GPU time, timed fewer times); it excludes the bake and "
+        "the one-time passes (pipeline compiles, vertex-visibility)",
         frames, warmup);
     std::string csv;
     csv += fmt::format(
@@ -482,21 +517,22 @@ int main(int argc, char** argv) {
            "time is its last point: the reference needs more); '<=' = its 1-spp point already reaches our error\n";
     csv += "# command: " + cmd + "\n";
     csv +=
-        "kind,factor,samples,bake_terms,bake_resolution,lobes,interpolation,fallback,spp,frame_ms_median,frame_ms_min,"
+        "kind,factor,samples,bake_terms,bake_resolution,lobes,interpolation,fallback,aa,pixel_samples,accumulate,spp,"
+        "frame_ms_median,frame_ms_min,"
         "relmse_surfaces,relmse_all,mean_rel_error_surfaces,mean_rel_error_all,pareto,reference_time_at_equal_error_ms,"
         "equal_error_bound,speedup_at_equal_error,bake_from_cache,bake_ms\n";
     for (const Result& r : results) {
       const Setting& s = r.setting;
-      csv += fmt::format("ours,{},{},{},{},{},{},{},,{:.3f},{:.3f},{:.6e},{:.6e},{:.6e},{:.6e},{},{},{},{},{},{}\n",
+      csv += fmt::format("ours,{},{},{},{},{},{},{},{},{},{},,{:.3f},{:.3f},{:.6e},{:.6e},{:.6e},{:.6e},{},{},{},{},{},{}\n",
                          s.factor, s.samples, s.terms, s.resolution, s.lobes, s.exact ? "exact" : "fast",
-                         s.fallback ? "on" : "off", r.frame_median_ms, r.frame_min_ms, r.surfaces.total.rel_mse,
+                         s.fallback ? "on" : "off", s.aa, s.pixel_samples, s.accumulate, r.frame_median_ms, r.frame_min_ms, r.surfaces.total.rel_mse,
                          r.all.total.rel_mse, r.surfaces.total.mean_rel_error, r.all.total.mean_rel_error,
                          r.pareto ? 1 : 0, csv_number(r.eq.ref_ms, "{:.3f}"), r.eq.bound,
                          csv_number(r.eq.speedup, "{:.4g}"), r.bake_hit ? 1 : 0,
                          r.bake_ms >= 0 ? fmt::format("{:.0f}", r.bake_ms) : "");
     }
     for (const CurvePoint& c : curve)
-      csv += fmt::format("reference,reference,,,,,,,{},{:.3f},{:.3f},{:.6e},{:.6e},{:.6e},{:.6e},0,,,,,\n", c.spp,
+      csv += fmt::format("reference,reference,,,,,,,,,,{},{:.3f},{:.3f},{:.6e},{:.6e},{:.6e},{:.6e},0,,,,,\n", c.spp,
                          c.time_ms, c.time_ms, c.rel_mse, c.rel_mse_all, c.mean_rel, c.mean_rel_all);
     write_atomic(out / "bench.csv", csv);
 
@@ -514,13 +550,13 @@ int main(int argc, char** argv) {
       ref.points.push_back({c.time_ms, c.rel_mse, fmt::format("{}", c.spp), false, false});
     plot.series.push_back(ref);
     // The default first: its large marker then lies under the small ones of the settings next to it.
-    for (const char* factor : {"default", "N_s", "N_D", "R", "K", "interpolation", "fallback"}) {
+    for (const char* factor : {"default", "N_s", "N_D", "R", "K", "interpolation", "fallback", "aa", "accumulate"}) {
       const bool is_default = factor == std::string("default");
       // The default's settings go in the legend (three short lines): as a label they would cover the points around it.
       const Setting d;
-      bench::Series se{is_default ? fmt::format("default\nN_s {}, N_D {}, R {}, K {},\n{} interpolation, fallback {}",
+      bench::Series se{is_default ? fmt::format("default\nN_s {}, N_D {}, R {}, K {},\n{} interpolation, fallback {},\n{}",
                                                 d.samples, d.terms, d.resolution, d.lobes, d.exact ? "exact" : "fast",
-                                                d.fallback ? "on" : "off")
+                                                d.fallback ? "on" : "off", d.aa_text())
                                   : std::string(factor),
                        factor_colors().at(factor),
                        false,

@@ -32,6 +32,10 @@ struct DirectFlags {
   std::string bake_cache = bake::default_bake_cache_dir();
   uint32_t bake_resolution = 128, bake_terms = 48, visibility_resolution = 0;
   std::string env_cache = default_env_fit_cache_dir();
+  std::string aa = "adaptive";      // off | uniform | adaptive (FrameSettings::aa)
+  uint32_t pixel_samples = 4;       // S: the most sub-samples a pixel gets
+  uint32_t aa_indirect_samples = 0; // N_s of each sub-sample (0: N_s / S)
+  bool no_background = false;
 };
 
 inline void add_direct_flags(CLI::App& app, DirectFlags& f) {
@@ -84,6 +88,21 @@ inline void add_direct_flags(CLI::App& app, DirectFlags& f) {
                  "R_v of the bake's visibility (dividing R; 0: min(32, R))")
       ->capture_default_str();
   app.add_option("--env-cache", f.env_cache, "cache folder of environment SG fits")->capture_default_str();
+  app.add_option("--aa", f.aa,
+                 "antialiasing: adaptive (S sub-samples in the 8x8 tiles whose pixels differ from a neighbour: silhouettes, "
+                 "creases, shadow edges; 1 elsewhere), uniform (S everywhere) or off (one sample at each pixel's centre)")
+      ->check(CLI::IsMember({"off", "uniform", "adaptive"}))
+      ->capture_default_str();
+  app.add_option("--pixel-samples", f.pixel_samples, "S: the most sub-pixel samples a pixel gets (box filter)")
+      ->check(CLI::Range(1u, 64u))
+      ->capture_default_str();
+  app.add_option("--aa-indirect-samples", f.aa_indirect_samples,
+                 "indirect samples of each antialiasing sub-sample (default 0: N_s / S, at least 1)")
+      ->check(CLI::Range(0u, 4096u))
+      ->capture_default_str();
+  app.add_flag("--no-background", f.no_background,
+               "black where primary rays escape, alpha = the pixel's covered share (to compare with renderers that hide "
+               "emitters)");
 }
 
 struct DirectSetup {
@@ -142,6 +161,10 @@ inline void prepare_direct(DirectSetup& d, const DirectFlags& f, const LoadedSce
 }
 
 inline void apply_direct(const DirectSetup& d, const DirectFlags& f, FrameSettings& s) {
+  s.aa = parse_antialiasing(f.aa);
+  s.pixel_samples = f.pixel_samples;
+  s.aa_indirect_samples = f.aa_indirect_samples;
+  s.background = !f.no_background;
   if (!d.direct) return;
   s.shading = !d.indirect ? Shading::Direct : (f.mode == "indirect" ? Shading::Indirect : Shading::Combined);
   s.samples = f.samples;
@@ -157,7 +180,8 @@ inline void apply_direct(const DirectSetup& d, const DirectFlags& f, FrameSettin
 // One line for the tools' headers: the mode and the settings that shape it.
 inline std::string mode_summary(const DirectSetup& d, const DirectFlags& f) {
   if (!d.direct) return "gbuffer";
-  std::string line = fmt::format("{} (K {}, cosine {}, sun shadows {}", f.mode, f.lobes, f.cosine, f.sun_shadows);
+  std::string line = fmt::format("{} (K {}, cosine {}, sun shadows {}, aa {}{}", f.mode, f.lobes, f.cosine, f.sun_shadows,
+                                 f.aa, f.aa == "off" ? "" : fmt::format(" S {}", f.pixel_samples));
   if (d.indirect)
     line += fmt::format("; N_s {} {}, {} interpolation, fallback {}{}", f.samples, f.hemisphere, f.interpolation, f.fallback,
                         f.trace_all ? ", every sample traced" : "");

@@ -33,7 +33,7 @@ int main(int argc, char** argv) {
   uint32_t threads = 0;
   uint64_t seed = 1;
   double time_budget = 0.0;
-  bool jitter = false, no_background = false, no_cache = false;
+  bool jitter = false, pixel_centre = false, no_background = false, no_cache = false;
   app.add_option("--scene,-s,scene", scene, "scene manifest (.json) or environment map (.hdr, .exr)")->capture_default_str();
   app.add_option("--out,-o", out, "output EXR (default: out/<scene name>-reference-<mode>.exr)");
   app.add_option("--width,-W", width, "image width in pixels (default: the manifest's)")->check(CLI::Range(1u, kMaxImageSide));
@@ -51,7 +51,11 @@ int main(int argc, char** argv) {
   app.add_option("--sampling", sampling_name,
                  "mis (light and BRDF sampling, power heuristic), light or brdf (one technique, for checks)")
       ->capture_default_str();
-  app.add_flag("--jitter", jitter, "spread each pixel's rays over its area (box filter) instead of the pixel centre");
+  app.add_flag("--pixel-centre", pixel_centre,
+               "every ray through its pixel's centre, as the renderer's --aa off G-buffer (a check; the default spreads "
+               "each pixel's samples over its area, stratified: a box filter)");
+  app.add_flag("--jitter", jitter, "the default (box filter over the pixel's area); accepted for old scripts")
+      ->excludes("--pixel-centre");
   app.add_flag("--no-background", no_background, "leave the environment seen directly out (black where rays escape)");
   app.add_option("--threads", threads, "tracing threads (default 0: all cores)")->check(CLI::Range(0u, 1024u));
   app.add_option("--cache-dir", cache_dir, "cache of fixed-spp renders (default: $SGB_CACHE_DIR/reference, else "
@@ -69,7 +73,7 @@ int main(int argc, char** argv) {
     st.time_budget_s = time_budget;
     st.seed = seed;
     st.max_depth = max_depth;
-    st.jitter = jitter;
+    st.filter = pixel_centre ? reference::PixelFilter::PixelCentre : reference::PixelFilter::Box;
     st.background = !no_background;
     st.threads = threads;
 

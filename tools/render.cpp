@@ -111,6 +111,8 @@ int main(int argc, char** argv) {
   bool exposure_set = false;
   bool half = false;
   bool no_aovs = false;
+  uint32_t accumulate = 0;
+  double time_budget = 0.0;
   tools::DeviceFlags device;
   tools::DirectFlags direct_flags;
   app.add_option("--scene,-s,scene", scene, "scene manifest (.json) or environment map (.hdr, .exr)")->capture_default_str();
@@ -141,6 +143,14 @@ int main(int argc, char** argv) {
   app.add_option_function<float>("--exposure", [&](float v) { exposure = v; exposure_set = true; },
                                  "preview exposure in EV (default: the manifest's)")
       ->check(CLI::Range(-64.0f, 64.0f));
+  app.add_option("--accumulate", accumulate,
+                 "progressive still: average N frames, each with new sub-pixel positions and new indirect samples; the EXR "
+                 "adds each pixel's variance estimate (variance.R/G/B) and the frame count")
+      ->check(CLI::Range(1u, 1u << 20));
+  app.add_option("--time-budget", time_budget,
+                 "progressive still: keep accumulating frames while the next one fits in this many seconds (with "
+                 "--accumulate N: at most N)")
+      ->check(CLI::Range(0.001, 1e7));
   app.add_flag("--no-aovs", no_aovs, "write only the radiance (R, G, B, A), not the G-buffer layers");
   app.add_flag("--half", half, "store half floats instead of float32 (values above 65504 become Inf)");
   app.add_option("--dump-graph", dump_graph, "write the compiled render graph to this file (Graphviz when it ends in .dot, text otherwise)");
@@ -152,6 +162,9 @@ int main(int argc, char** argv) {
   return tools::run(app, argc, argv, [&]() -> int {
     const bool sequence_mode = !frames_text.empty();
     if (!sequence_mode && skip_existing) throw InputError("--skip-existing applies to sequences: give --frames A-B");
+    const bool accumulating = accumulate > 0 || time_budget > 0.0;
+    if (accumulating && sequence_mode)
+      throw InputError("--accumulate and --time-budget make progressive stills; they do not apply to --frames sequences");
     // Parsed before the scene loads: a typo in the range should not wait for a glTF file.
     const FrameRange range = sequence_mode ? parse_frame_range(frames_text) : FrameRange{};
     if (camera_motion == "auto") overrides.camera = SceneManifest::Animation::Camera::Auto;
@@ -206,6 +219,9 @@ int main(int argc, char** argv) {
       if (setup.direct) add(direct_aov_channel_names());
       if (setup.indirect) add(indirect_aov_channel_names());
     }
+    const bool aa_on = direct_flags.aa != "off" && direct_flags.pixel_samples > 1 && has_geometry;
+    if (aa_on) channels.push_back("aaSamples");
+    if (accumulating) channels.insert(channels.end(), {"variance.R", "variance.G", "variance.B"});
     uint32_t skipped = 0;
     if (skip_existing) {
       std::vector<Job> todo;
@@ -244,6 +260,7 @@ int main(int argc, char** argv) {
     settings.read_direct_aovs = direct && !no_aovs;
     settings.read_indirect_aovs = setup.indirect && !no_aovs;
     settings.read_aovs = !no_aovs && renderer.bvh_stats() != nullptr;
+    settings.read_aa_samples = aa_on;
 
     if (sequence_mode) {
       fmt::print("render: frames {}-{} of scene '{}' ({}x{}) to {}: {}\n", range.first, range.last, m.name, settings.width,
@@ -267,7 +284,13 @@ int main(int argc, char** argv) {
       settings.read_preview = !job.preview_path.empty();
       const bool first = job_index == 0;
       settings.dump_graph = first && !dump_graph.empty();
-      FrameResult frame = renderer.render(settings);
+      std::optional<AccumulatedFrame> accumulated;
+      if (accumulating) accumulated = render_accumulated(renderer, settings, accumulate, time_budget);
+      FrameResult frame = accumulated ? std::move(accumulated->first) : renderer.render(settings);
+      if (accumulated) {
+        frame.radiance = std::move(accumulated->radiance);
+        frame.aa_samples = std::move(accumulated->aa_samples);
+      }
 
       nlohmann::json settings_json = {
           {"scene", m.source},     {"environment", m.environment_path}, {"width", settings.width},
@@ -277,7 +300,12 @@ int main(int argc, char** argv) {
           {"eye", {settings.camera.eye.x, settings.camera.eye.y, settings.camera.eye.z}},
           {"target", {settings.camera.target.x, settings.camera.target.y, settings.camera.target.z}},
           {"up", {settings.camera.up.x, settings.camera.up.y, settings.camera.up.z}},
-          {"mode", direct ? direct_flags.mode : "gbuffer"}};
+          {"mode", direct ? direct_flags.mode : "gbuffer"},
+          {"aa", aa_on ? direct_flags.aa : "off"},
+          {"pixel_samples", aa_on ? direct_flags.pixel_samples : 1u},
+          {"pixel_filter", aa_on || accumulating ? "box" : "pixel-centre"},
+          {"background", !direct_flags.no_background}};
+      if (accumulating) settings_json["accumulated_frames"] = accumulated->frames;
       if (direct) {
         settings_json["lobes"] = lobes;
         settings_json["cosine"] = cosine;
@@ -312,6 +340,14 @@ int main(int argc, char** argv) {
         meta.push_back(ImageAttribute::real("render:passCpuMs:" + t.name, t.cpu_ms));
       }
       meta.push_back(ImageAttribute::string("sgbounce:mode", direct ? direct_flags.mode : "gbuffer"));
+      meta.push_back(ImageAttribute::string("sgbounce:aa", aa_on ? direct_flags.aa : "off"));
+      meta.push_back(ImageAttribute::integer("sgbounce:pixelSamples", aa_on ? int(direct_flags.pixel_samples) : 1));
+      meta.push_back(ImageAttribute::string("sgbounce:pixelFilter", aa_on || accumulating ? "box" : "pixel-centre"));
+      if (accumulated) {
+        meta.push_back(ImageAttribute::integer("sgbounce:accumulatedFrames", int(accumulated->frames)));
+        meta.push_back(ImageAttribute::real("sgbounce:accumulateSeconds", accumulated->seconds));
+        meta.push_back(ImageAttribute::real("sgbounce:accumulateGpuMs", accumulated->gpu_ms));
+      }
       if (setup.indirect) meta.push_back(ImageAttribute::integer("sgbounce:samples", int(direct_flags.samples)));
       if (direct) {
         meta.push_back(ImageAttribute::integer("sgbounce:lobes", int(lobes)));
@@ -350,6 +386,8 @@ int main(int argc, char** argv) {
       if (frame.aovs) append_layers(*frame.aovs, aov_channel_names());
       if (frame.direct_aovs) append_layers(*frame.direct_aovs, direct_aov_channel_names());
       if (frame.indirect_aovs) append_layers(*frame.indirect_aovs, indirect_aov_channel_names());
+      if (frame.aa_samples) append_layers(*frame.aa_samples, {"aaSamples"});
+      if (accumulated) append_layers(accumulated->variance, {"variance.R", "variance.G", "variance.B"});
       if (written_channels != channels)
         throw Error(fmt::format("internal: the frame has layers {} where {} were expected", fmt::join(written_channels, " "),
                                 fmt::join(channels, " ")));

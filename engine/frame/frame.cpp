@@ -5,6 +5,7 @@
 #include <glm/gtc/packing.hpp>
 
 #include <algorithm>
+#include <chrono>
 #include <bit>
 #include <cmath>
 #include <cstring>
@@ -24,6 +25,9 @@
 #include "passes/screen_tiles.h"
 #include "shared/gbuffer.h"
 #include "passes/tonemap_pass.h"
+#include "passes/antialias_pass.h"
+#include "core/pixel_samples.h"
+#include "shared/antialias.h"
 
 namespace sgb {
 
@@ -125,6 +129,32 @@ const std::vector<std::string>& indirect_aov_channel_names() {
   static const std::vector<std::string> names = {"direct.R", "direct.G", "direct.B", "indirect.R", "indirect.G", "indirect.B",
                                                  "fallback"};
   return names;
+}
+
+const char* to_string(Antialiasing aa) {
+  switch (aa) {
+    case Antialiasing::Off: return "off";
+    case Antialiasing::Uniform: return "uniform";
+    case Antialiasing::Adaptive: return "adaptive";
+  }
+  return "?";
+}
+
+Antialiasing parse_antialiasing(const std::string& name) {
+  for (Antialiasing a : {Antialiasing::Off, Antialiasing::Uniform, Antialiasing::Adaptive})
+    if (name == to_string(a)) return a;
+  throw InputError(fmt::format("antialiasing '{}' is not known; expected off, uniform or adaptive", name));
+}
+
+namespace {
+uint32_t aa_samples_per_frame(const FrameSettings& s) { return s.aa == Antialiasing::Off ? 1u : s.pixel_samples; }
+}  // namespace
+
+glm::vec2 base_pixel_offset(const FrameSettings& s) {
+  if (s.base_offset) return *s.base_offset;
+  if (s.aa == Antialiasing::Off && !s.jitter) return glm::vec2(0.0f);
+  const uint32_t S = aa_samples_per_frame(s);
+  return centred_pixel_sample(s.aa_frame * S + s.aa_frame % S, S) - 0.5f;
 }
 
 bool is_glossy(const Material& m) { return m.metallic > 0.0f || m.roughness < kGlossyRoughness; }
@@ -290,6 +320,12 @@ void FrameRenderer::set_scene(const Scene& scene, const BvhBuildOptions& bvh_opt
 FrameResult FrameRenderer::render(const FrameSettings& s) {
   if (!env_texels_) throw Error("FrameRenderer::render: no environment map; call set_environment first");
   if (s.read_aovs && !scene_) throw Error("FrameRenderer::render: AOVs requested without a scene; call set_scene first");
+  if (s.pixel_samples == 0 || s.pixel_samples > SGB_AA_MAX_SAMPLES)
+    throw InputError(fmt::format("{} sub-samples per pixel: expected 1 to {} (--pixel-samples)", s.pixel_samples,
+                                 SGB_AA_MAX_SAMPLES));
+  const glm::vec2 offset = base_pixel_offset(s);
+  // Sub-samples need a scene to trace (the environment alone is smooth at the pixel scale).
+  const bool antialias = scene_ && s.aa != Antialiasing::Off && s.pixel_samples > 1;
   Graph g;
   BufferHandle texels = env_texels_->import(g);
 
@@ -299,7 +335,7 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
   if (scene_) {
     scene = scene_->import(g);
     primary = passes::add_gbuffer_pass(g, {scene, texels, env_width_, env_height_},
-                                       {s.camera, s.width, s.height, s.env_rotation_deg, s.env_intensity},
+                                       {s.camera, s.width, s.height, s.env_rotation_deg, s.env_intensity, offset, s.background},
                                        context_.largest_device_local_heap_bytes());
     radiance = primary.radiance;
   } else {
@@ -309,6 +345,11 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
   }
   passes::SgDirectOutputs direct;
   ImageHandle indirect_image;
+  // What the antialiasing stack repeats: the direct pass's and the gather's inputs and settings.
+  std::optional<passes::SgDirectInputs> direct_in;
+  std::optional<passes::SgDirectParams> direct_params;
+  std::optional<passes::IndirectInputs> indirect_in;
+  std::optional<passes::IndirectParams> indirect_params;
   std::optional<VisTableKey> pending_key;  // what the table will hold if this graph runs vertex-visibility
   FrameResult result;
   const bool indirect = s.shading == Shading::Indirect || s.shading == Shading::Combined;
@@ -384,10 +425,10 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
       if (lobe_sharpness_[k] >= SGB_BROAD_LOBE_SHARPNESS) dp.sharp_end = k + 1;
     }
     dp.sharp_end = std::max(dp.sharp_end, dp.traced_count);
-    direct = passes::add_sg_direct_pass(g, {scene, lobes, table, table_texels, primary.position, primary.normal, primary.geometric,
-                                            primary.barycentrics, primary.radiance, cosine_lut_->import(g),
-                                            cosine_lut_->texel_view()},
-                                        dp);
+    direct_in = passes::SgDirectInputs{scene, lobes, table, table_texels, primary.position, primary.normal, primary.geometric,
+                                       primary.barycentrics, primary.radiance, cosine_lut_->import(g), cosine_lut_->texel_view()};
+    direct_params = dp;
+    direct = passes::add_sg_direct_pass(g, *direct_in, dp);
     radiance = direct.total;
     result.specular = dp.specular;
     result.shadowed = shadows;
@@ -410,14 +451,115 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
       ip.env_rotation_deg = s.env_rotation_deg;
       ip.lobe_count = lobe_count_;
       ip.env_intensity = s.env_intensity;
+      ip.pixel_offset = offset;
       const passes::DistanceMapBuffers maps{map_rows_->import(g), map_coefficients_->import(g), map_rows_->texel_view(),
                                             map_coefficients_->texel_view(), map_resolution_, map_terms_, map_scale_, map_miss_below_};
-      const passes::IndirectOutputs io = passes::add_indirect_gather_pass(
-          g, {scene, maps, primary.position, primary.normal, primary.geometric, primary.barycentrics, direct.lookup, direct.total, irradiance,
-              lobes, table, table_texels, direct.spec_lobe, direct.spec_color},
-          ip);
+      indirect_in = passes::IndirectInputs{scene, maps, primary.position, primary.normal, primary.geometric, primary.barycentrics,
+                                           direct.lookup, direct.total, irradiance, lobes, table, table_texels, direct.spec_lobe,
+                                           direct.spec_color, {}, {}};
+      indirect_params = ip;
+      const passes::IndirectOutputs io = passes::add_indirect_gather_pass(g, *indirect_in, ip);
       radiance = s.shading == Shading::Combined ? io.combined : io.indirect;
       indirect_image = io.indirect;
+    }
+  }
+  // Antialiasing: the tiles' sub-sample counts from the base frame, then the sub-samples 1 .. S-1
+  // stacked in layers (as many per batch as fit the device), each batch's passes as the base
+  // frame's over the stack, added to the base frame's radiance; the last batch divides.
+  ImageHandle aa_count;
+  if (antialias) {
+    const uint32_t S = s.pixel_samples;
+    passes::AaClassifyParams cp;
+    cp.width = s.width;
+    cp.height = s.height;
+    cp.samples = S;
+    cp.uniform = s.aa == Antialiasing::Uniform;
+    cp.normal_cos = s.aa_normal_cos;
+    cp.plane_distance = s.aa_plane_distance;
+    cp.contrast = s.aa_contrast;
+    const ImageHandle tiles = passes::add_aa_classify_pass(
+        g, {primary.position, primary.normal, primary.geometric, s.shading == Shading::None ? primary.radiance : direct.total}, cp);
+    const uint32_t pitch = passes::aa_layer_pitch(s.height);
+    // The stack's G-buffer takes at most half of what the G-buffer may (the passes after it
+    // store about as much again).
+    const uint64_t most = passes::gbuffer_max_pixels(context_.largest_device_local_heap_bytes()) / 2;
+    const uint32_t per_batch = uint32_t(std::clamp<uint64_t>(most / (uint64_t(s.width) * pitch), 1, S - 1));
+    const uint32_t aa_samples = s.aa_indirect_samples ? s.aa_indirect_samples : std::max(1u, s.samples / S);
+    ImageHandle sum = radiance;
+    // The indirect AOVs (direct and indirect light) are antialiased as the radiance is, so that
+    // they still add up to it.
+    const bool aa_layers = s.read_indirect_aovs && indirect_image.valid();
+    ImageHandle direct_sum = direct.total, indirect_sum = indirect_image;
+    for (uint32_t first = 0, batch = 0; first < S - 1; first += per_batch, ++batch) {
+      const uint32_t layers = std::min(per_batch, S - 1 - first);
+      const std::string sfx = batch == 0 ? "-aa" : fmt::format("-aa{}", batch + 1);
+      passes::GBufferAaParams ap;
+      ap.first_sample = first + 1;
+      ap.layers = layers;
+      ap.pattern_first = s.aa_frame * S;  // sub-sample i: point f S + (f mod S + i) mod S
+      ap.pattern_rotation = s.aa_frame % S;
+      ap.samples = S;
+      passes::GBufferOutputs stack = passes::add_gbuffer_aa_pass(
+          g, {scene, texels, env_width_, env_height_},
+          {s.camera, s.width, s.height, s.env_rotation_deg, s.env_intensity, glm::vec2(0.0f), s.background}, tiles, ap,
+          context_.largest_device_local_heap_bytes());
+      ImageHandle layer_radiance = stack.radiance, layer_direct, layer_indirect;
+      if (s.shading != Shading::None) {
+        passes::SgDirectInputs di = *direct_in;
+        di.position = stack.position;
+        di.normal = stack.normal;
+        di.geometric = stack.geometric;
+        di.barycentrics = stack.barycentrics;
+        di.background = stack.radiance;
+        passes::SgDirectParams dp = *direct_params;
+        dp.height = layers * pitch;
+        dp.geometry_tiles.reset();  // the stack's tiles are skipped by gbuffer-aa's marks instead
+        dp.lookup = false;          // the stack's gather looks x_k up on the base frame
+        dp.layers = false;
+        dp.name_suffix = sfx;
+        const passes::SgDirectOutputs sd = passes::add_sg_direct_pass(g, di, dp);
+        layer_radiance = layer_direct = sd.total;
+        if (indirect) {
+          passes::IndirectInputs ii = *indirect_in;
+          ii.position = stack.position;
+          ii.normal = stack.normal;
+          ii.geometric = stack.geometric;
+          ii.barycentrics = stack.barycentrics;
+          ii.direct = sd.total;
+          ii.screen_geometric = primary.geometric;
+          ii.screen_barycentrics = primary.barycentrics;
+          passes::IndirectParams ip = *indirect_params;
+          ip.height = layers * pitch;
+          ip.screen_height = s.height;
+          ip.samples = aa_samples;
+          ip.write_indirect = s.shading == Shading::Indirect || aa_layers;
+          ip.geometry_tiles.reset();
+          ip.name_suffix = sfx;
+          const passes::IndirectOutputs io = passes::add_indirect_gather_pass(g, ii, ip);
+          layer_radiance = s.shading == Shading::Combined ? io.combined : io.indirect;
+          layer_indirect = io.indirect;
+        }
+      }
+      const bool last = first + layers >= S - 1;
+      const passes::AaAccumulateOutputs acc = passes::add_aa_accumulate_pass(
+          g, sum, layer_radiance, tiles, s.width, s.height, first, layers, last,
+          batch == 0 ? std::string("aa-accumulate") : fmt::format("aa-accumulate{}", batch + 1));
+      sum = acc.radiance;
+      if (last) aa_count = acc.count;
+      if (aa_layers) {
+        const std::string n = batch == 0 ? std::string() : fmt::format("{}", batch + 1);
+        direct_sum = passes::add_aa_accumulate_pass(g, direct_sum, layer_direct, tiles, s.width, s.height, first, layers, last,
+                                                    "aa-accumulate-direct" + n)
+                         .radiance;
+        indirect_sum = passes::add_aa_accumulate_pass(g, indirect_sum, layer_indirect, tiles, s.width, s.height, first, layers,
+                                                      last, "aa-accumulate-indirect" + n)
+                           .radiance;
+      }
+    }
+    radiance = sum;
+    if (aa_layers) {
+      direct.total = direct_sum;
+      indirect_image = indirect_sum;
     }
   }
   // The preview is always declared; when nobody reads it back the graph culls it.
@@ -446,6 +588,8 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
     direct_readback[1] = passes::add_image_readback_pass(g, "readback-direct-spec-lobe", direct.spec_lobe);
     direct_readback[2] = passes::add_image_readback_pass(g, "readback-direct-spec-color", direct.spec_color);
   }
+  BufferHandle aa_count_readback;
+  if (s.read_aa_samples && aa_count.valid()) aa_count_readback = passes::add_image_readback_pass(g, "readback-aa-samples", aa_count);
   result.report = executor_.execute(g);
   for (const graph::PassTiming& t : result.report.passes)
     if (t.name == "vertex-visibility") vis_table_key_ = pending_key;
@@ -457,6 +601,14 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
     ImageF img(s.width, s.height, 4);
     std::memcpy(img.texels.data(), executor_.mapped(g, radiance_readback), img.texels.size() * sizeof(float));
     result.radiance = std::move(img);
+  }
+  if (s.read_aa_samples) {
+    ImageF count(s.width, s.height, 1);
+    if (aa_count_readback.valid())
+      std::memcpy(count.texels.data(), executor_.mapped(g, aa_count_readback), count.texels.size() * sizeof(float));
+    else
+      std::fill(count.texels.begin(), count.texels.end(), 1.0f);
+    result.aa_samples = std::move(count);
   }
   if (s.read_preview) {
     std::vector<uint8_t> bytes(size_t(s.width) * s.height * 4);
@@ -505,6 +657,63 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
     result.indirect_aovs = std::move(aovs);
   }
   return result;
+}
+
+AccumulatedFrame render_accumulated(FrameRenderer& renderer, const FrameSettings& settings, uint32_t frames,
+                                    double time_budget_s) {
+  if (frames == 0 && !(time_budget_s > 0.0))
+    throw InputError("accumulation: neither a frame count nor a time budget; give --accumulate N or --time-budget S");
+  AccumulatedFrame out;
+  std::vector<double> sum, sum_sq;
+  const auto start = std::chrono::steady_clock::now();
+  for (uint32_t f = 0; frames == 0 || f < frames; ++f) {
+    if (f > 0 && time_budget_s > 0.0) {
+      const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      // Stop before a frame that would overrun the budget (at the mean frame time so far).
+      if (elapsed + elapsed / double(f) > time_budget_s) break;
+    }
+    FrameSettings s = settings;
+    s.aa_frame = settings.aa_frame + f;
+    s.seed = settings.seed + f;
+    s.jitter = true;
+    s.read_radiance = true;
+    if (f > 0) {
+      s.read_aovs = s.read_direct_aovs = s.read_indirect_aovs = s.read_preview = s.dump_graph = false;
+    }
+    FrameResult r = renderer.render(s);
+    const ImageF& img = *r.radiance;
+    if (f == 0) {
+      sum.assign(img.texels.size(), 0.0);
+      sum_sq.assign(img.texels.size(), 0.0);
+    }
+    for (size_t i = 0; i < img.texels.size(); ++i) {
+      const double v = img.texels[i];
+      sum[i] += v;
+      sum_sq[i] += v * v;
+    }
+    if (r.aa_samples) {
+      if (!out.aa_samples) out.aa_samples = ImageF(img.width, img.height, 1);
+      for (size_t i = 0; i < r.aa_samples->texels.size(); ++i) out.aa_samples->texels[i] += r.aa_samples->texels[i];
+    }
+    for (const graph::PassTiming& t : r.report.passes) out.gpu_ms += t.gpu_ms;
+    if (f == 0) out.first = std::move(r);
+    ++out.frames;
+  }
+  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const ImageF& shape = *out.first.radiance;
+  const double n = double(out.frames);
+  out.radiance = ImageF(shape.width, shape.height, shape.channels);
+  out.variance = ImageF(shape.width, shape.height, 3);
+  for (size_t p = 0; p < size_t(shape.width) * shape.height; ++p)
+    for (uint32_t c = 0; c < shape.channels; ++c) {
+      const size_t i = p * shape.channels + c;
+      const double mean = sum[i] / n;
+      out.radiance.texels[i] = float(mean);
+      if (c < 3)
+        out.variance.texels[p * 3 + c] =
+            out.frames > 1 ? float(std::max(0.0, (sum_sq[i] - n * mean * mean) / (n - 1.0)) / n) : 0.0f;
+    }
+  return out;
 }
 
 }  // namespace sgb

@@ -32,6 +32,13 @@ namespace sgb {
 // the one-bounce indirect light alone, or direct + indirect.
 enum class Shading { None, Direct, Indirect, Combined };
 
+// Antialiasing (issue 24; passes/antialias_pass.h): none (one sample per pixel), S sub-samples
+// for every pixel, or S for the tiles whose pixels differ from their neighbours (silhouettes,
+// creases, shadow edges) and 1 elsewhere. A pixel's sub-samples are averaged (box filter).
+enum class Antialiasing { Off, Uniform, Adaptive };
+const char* to_string(Antialiasing aa);
+Antialiasing parse_antialiasing(const std::string& name);  // throws sgb::InputError
+
 // A material whose specular lobe the direct pass evaluates as an SG (warped GGX NDF): roughness
 // below this, or any metallic. Rougher dielectrics get their specular term from the exact BRDF at
 // each light lobe's centre (cheap, and accurate where the BRDF is smooth across a lobe), so a scene
@@ -75,7 +82,26 @@ struct FrameSettings {
   // cover (passes/screen_tiles.h; the others get the background's outputs). false: every tile, the
   // same image (a check).
   bool screen_tiles = true;
+  // Antialiasing: the base sample of every pixel, then (S > 1, not Off) the sub-samples 1 .. S-1
+  // of the tiles that need them. Positions (core/pixel_samples.h centred_pixel_sample): frame f's S
+  // samples are the points f S .. f S + S - 1 of the (0,2)-sequence, moved by half a stratum (for
+  // S a power of two: frame 0's are the strata centres of a (0, m, 2)-net, centred on the pixel;
+  // one point in each of the S strata of every shape), sub-sample i at point f S + (j + i) mod S
+  // with j = f mod S, so that over frames the base samples (all a flat pixel gets) visit every
+  // stratum too. The pixel centre instead when aa is Off and jitter false.
+  Antialiasing aa = Antialiasing::Off;
+  uint32_t pixel_samples = 4;      // S, at most SGB_AA_MAX_SAMPLES
+  bool jitter = false;             // aa Off: the base sample at its sequence point, not the centre
+  uint32_t aa_frame = 0;           // this frame's index in an accumulation (render --accumulate)
+  uint32_t aa_indirect_samples = 0;  // N_s of each sub-sample (0: max(1, samples / S))
+  float aa_normal_cos = 0.95f, aa_plane_distance = 0.02f, aa_contrast = 0.25f;  // aa-classify's thresholds
+  bool read_aa_samples = false;    // read each pixel's sub-sample count back (FrameResult::aa_samples)
+  bool background = true;          // false: black where primary rays escape, alpha = the covered share
+  std::optional<glm::vec2> base_offset;  // set: the base sample's offset from the centre (pixels), whatever aa says (checks)
 };
+
+// The base sample's offset from the pixel centre (in pixels) for these settings.
+glm::vec2 base_pixel_offset(const FrameSettings& settings);
 
 struct FrameResult {
   std::optional<ImageF> radiance;            // RGBA, linear
@@ -83,6 +109,7 @@ struct FrameResult {
   std::optional<ImageF> aovs;                // channels named by aov_channel_names()
   std::optional<ImageF> direct_aovs;         // channels named by direct_aov_channel_names()
   std::optional<ImageF> indirect_aovs;       // channels named by indirect_aov_channel_names()
+  std::optional<ImageF> aa_samples;          // 1 channel: each pixel's sub-sample count (read_aa_samples)
   bool specular = false;                     // the direct pass evaluated specular lobes
   bool shadowed = false;                     // the direct pass read the bake's visibility
   graph::ExecutionReport report;
@@ -105,6 +132,26 @@ const std::vector<std::string>& direct_aov_channel_names();
 // share of a pixel's samples that fell back to object space (with the fallback) or were lost on
 // screen (paper mode).
 const std::vector<std::string>& indirect_aov_channel_names();
+
+class FrameRenderer;
+
+// Progressive stills (render --accumulate): frames 0 .. N-1 of an accumulation, frame f with
+// aa_frame = settings.aa_frame + f (new sub-pixel positions; the base sample jittered even with
+// antialiasing off) and a new indirect sample sequence (seed + f), averaged in double precision in
+// frame order, so the same settings give the same image bit for bit.
+struct AccumulatedFrame {
+  FrameResult first;         // frame 0's result (its AOVs, report, preview)
+  ImageF radiance;           // RGBA: the mean over the frames
+  ImageF variance;           // RGB: the variance of that mean (sample variance / N; 0 for one frame)
+  std::optional<ImageF> aa_samples;  // the sub-samples each pixel got over all frames (read_aa_samples)
+  uint32_t frames = 0;
+  double seconds = 0.0;      // wall time of the frames' renders
+  double gpu_ms = 0.0;       // their passes' GPU time
+};
+// Renders `frames` frames (>= 1), or while the wall time stays under `time_budget_s` (> 0; at least
+// one frame, at most `frames` when that is > 0 too).
+AccumulatedFrame render_accumulated(FrameRenderer& renderer, const FrameSettings& settings, uint32_t frames,
+                                    double time_budget_s = 0.0);
 
 class FrameRenderer {
  public:

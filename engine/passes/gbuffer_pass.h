@@ -24,6 +24,8 @@ struct GBufferParams {
   uint32_t height = 0;
   float env_rotation_deg = 0.0f;  // about +Y
   float env_intensity = 1.0f;
+  glm::vec2 pixel_offset{0.0f};   // every ray's sub-pixel offset from its pixel's centre (antialiasing)
+  bool background = true;         // false: misses get radiance 0 and alpha 0 (render --no-background)
 };
 
 struct GBufferOutputs {
@@ -37,5 +39,21 @@ uint64_t gbuffer_max_pixels(uint64_t heap_bytes);
 
 // `heap_bytes`: the size of the device's largest device-local memory heap.
 GBufferOutputs add_gbuffer_pass(graph::Graph& graph, const GBufferInputs& in, const GBufferParams& params, uint64_t heap_bytes);
+
+// "gbuffer-aa": the antialiasing sub-samples first_sample .. first_sample + layers - 1 of every
+// pixel, stacked (shared/antialias.h): images of params.width x layers * aa_layer_pitch(height).
+// A tile's layer is traced when the tile's count in `tiles` (aa-classify's) exceeds its sub-sample
+// index; otherwise marked skipped. Sub-sample i's offset is centred_pixel_sample(pattern_first +
+// (pattern_rotation + i) mod samples, samples) - 0.5 (core/pixel_samples.h).
+// params.pixel_offset is not used.
+struct GBufferAaParams {
+  uint32_t first_sample = 1;  // the stack's layer 0 holds this sub-sample
+  uint32_t layers = 1;
+  uint32_t samples = 2;         // S, the pattern's block
+  uint32_t pattern_first = 0;   // the block's first point
+  uint32_t pattern_rotation = 0;  // the base sample's place in the block
+};
+GBufferOutputs add_gbuffer_aa_pass(graph::Graph& graph, const GBufferInputs& in, const GBufferParams& params,
+                                   graph::ImageHandle tiles, const GBufferAaParams& aa, uint64_t heap_bytes);
 
 }  // namespace sgb::passes

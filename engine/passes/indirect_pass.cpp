@@ -23,9 +23,12 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
                                  in.maps.terms, kMaxDistanceTerms, kMaxDistanceTerms));
   if (p.samples == 0) throw InputError("the indirect pass needs at least one sample per pixel (--samples)");
   gpu::IndirectParams push{};
-  push.camera = camera_ray_basis(p.camera, p.width, p.height);
+  const uint32_t screen_height = p.screen_height ? p.screen_height : p.height;
+  push.camera = camera_ray_basis(p.camera, p.width, screen_height, p.pixel_offset);
   push.width = p.width;
   push.height = p.height;
+  push.screen_height = screen_height;
+  const std::string& sfx = p.name_suffix;
   push.samples = p.samples;
   push.resolution = in.maps.resolution;
   push.distance_scale = in.maps.distance_scale;
@@ -55,12 +58,12 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
   IndirectOutputs out;
   BufferHandle queue;
   if (deferred)
-    g.add_pass("indirect-queue-reset", [&](PassBuilder& b) {
-      queue = b.write(b.create("indirect-fallback-queue", BufferDesc{queue_bytes, false}), Access::TransferWrite);
+    g.add_pass("indirect-queue-reset" + sfx, [&](PassBuilder& b) {
+      queue = b.write(b.create("indirect-fallback-queue" + sfx, BufferDesc{queue_bytes, false}), Access::TransferWrite);
       return [=, q = queue](PassContext& ctx) { vkCmdFillBuffer(ctx.cmd(), ctx.buffer(q), 0, 16, 0u); };
     });
   ImageHandle partial, mask;  // deferred: the gather's screen part and its queued samples
-  g.add_pass("indirect-gather", [&](PassBuilder& b) {
+  g.add_pass("indirect-gather" + sfx, [&](PassBuilder& b) {
     b.read(in.scene.vertices, Access::SampledRead);
     b.read(in.scene.triangles, Access::SampledRead);
     b.read(in.scene.materials, Access::SampledRead);
@@ -71,24 +74,26 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
     b.read(in.maps.coefficients, Access::SampledRead);
     ImageHandle position = b.read(in.position), normal = b.read(in.normal), geometric = b.read(in.geometric),
                 bary = b.read(in.barycentrics), lookup = b.read(in.lookup), direct = b.read(in.direct);
+    const ImageHandle screen_geometric = in.screen_geometric.valid() ? b.read(in.screen_geometric) : geometric;
+    const ImageHandle screen_bary = in.screen_barycentrics.valid() ? b.read(in.screen_barycentrics) : bary;
     BufferHandle irradiance = b.read(in.irradiance);
     b.read(in.scene.bvh.nodes, Access::SampledRead);
     b.read(in.scene.bvh.triangles, Access::SampledRead);
     const ImageDesc desc{p.width, p.height, ImageFormat::RGBA32F};
     if (deferred) {
       queue = b.write(queue, Access::StorageReadWrite);
-      mask = b.write(b.create("indirect-fallback-mask", ImageDesc{p.width, p.height, ImageFormat::R32UI}));
-      partial = b.write(b.create("indirect-partial", desc));
+      mask = b.write(b.create("indirect-fallback-mask" + sfx, ImageDesc{p.width, p.height, ImageFormat::R32UI}));
+      partial = b.write(b.create("indirect-partial" + sfx, desc));
     } else {  // the shader declares them in every variant: small stand-ins that nothing reads
-      queue = b.write(b.create("indirect-fallback-queue", BufferDesc{32, false}), Access::StorageReadWrite);
-      mask = b.write(b.create("indirect-fallback-mask", ImageDesc{1, 1, ImageFormat::R32UI}));
+      queue = b.write(b.create("indirect-fallback-queue" + sfx, BufferDesc{32, false}), Access::StorageReadWrite);
+      mask = b.write(b.create("indirect-fallback-mask" + sfx, ImageDesc{1, 1, ImageFormat::R32UI}));
     }
     const ImageHandle indirect_image = deferred          ? partial
-                                       : p.write_indirect ? b.write(b.create("indirect-radiance", desc))
-                                                          : b.write(b.create("indirect-radiance", ImageDesc{1, 1, ImageFormat::RGBA32F}));
+                                       : p.write_indirect ? b.write(b.create("indirect-radiance" + sfx, desc))
+                                                          : b.write(b.create("indirect-radiance" + sfx, ImageDesc{1, 1, ImageFormat::RGBA32F}));
     // Deferred, the gather writes no combined image (indirect-resolve does): the binding gets the
     // partial image's view, which the compiled shader never stores to through it.
-    const ImageHandle combined_image = deferred ? partial : b.write(b.create("combined-radiance", desc));
+    const ImageHandle combined_image = deferred ? partial : b.write(b.create("combined-radiance" + sfx, desc));
     if (!deferred) {
       if (p.write_indirect) out.indirect = indirect_image;  // else a 1x1 stand-in the shader never stores to
       out.combined = combined_image;
@@ -118,6 +123,8 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
           {SGB_INDIRECT_BINDING_SPEC_COLOR, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_INDIRECT_BINDING_QUEUE, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
           {SGB_INDIRECT_BINDING_MASK, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
+          {SGB_INDIRECT_BINDING_SCREEN_GEOMETRIC, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
+          {SGB_INDIRECT_BINDING_SCREEN_BARY, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
       };
       const auto descriptors = [&] {
         return vk::DescriptorWriter()
@@ -142,7 +149,9 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
                              .uniform_buffer(SGB_INDIRECT_BINDING_LOBES, ctx.buffer(lobes))
                              .uniform_texel_buffer(SGB_INDIRECT_BINDING_TABLE, table)
                              .storage_image(SGB_INDIRECT_BINDING_SPEC_LOBE, ctx.view(spec_lobe))
-                             .storage_image(SGB_INDIRECT_BINDING_SPEC_COLOR, ctx.view(spec_color));
+                             .storage_image(SGB_INDIRECT_BINDING_SPEC_COLOR, ctx.view(spec_color))
+                             .storage_image(SGB_INDIRECT_BINDING_SCREEN_GEOMETRIC, ctx.view(screen_geometric))
+                             .storage_image(SGB_INDIRECT_BINDING_SCREEN_BARY, ctx.view(screen_bary));
       };
       // The gather on the geometry's tiles, the background variant on the others.
       dispatch_screen_tiles(ctx, dispatches, push, descriptors, [&](bool background) -> vk::ComputePipeline& {
@@ -154,7 +163,7 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
 
   // indirect-fallback: the queue traced with every lane busy, each result into its own slot.
   BufferHandle slots;
-  g.add_pass("indirect-fallback", [&](PassBuilder& b) {
+  g.add_pass("indirect-fallback" + sfx, [&](PassBuilder& b) {
     BufferHandle qr = b.read(queue);
     ImageHandle position = b.read(in.position), geometric = b.read(in.geometric);
     b.read(in.scene.vertices, Access::SampledRead);
@@ -164,7 +173,7 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
     b.read(in.scene.bvh.triangles, Access::SampledRead);
     b.read(in.table, Access::SampledRead);
     BufferHandle irradiance = b.read(in.irradiance), lobes = b.read(in.lobes, Access::UniformRead);
-    slots = b.write(b.create("indirect-fallback-slots", BufferDesc{slot_bytes, false}));
+    slots = b.write(b.create("indirect-fallback-slots" + sfx, BufferDesc{slot_bytes, false}));
     return [=, s = slots, scene = in.scene, table = in.table_texels](PassContext& ctx) {
       static const vk::BindingDecl bindings[] = {
           {SGB_INDIRECT_FALLBACK_BINDING_QUEUE, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER},
@@ -202,12 +211,12 @@ IndirectOutputs add_indirect_gather_pass(Graph& g, const IndirectInputs& in, con
   });
 
   // indirect-resolve: the screen part plus the slots, in k order.
-  g.add_pass("indirect-resolve", [&](PassBuilder& b) {
+  g.add_pass("indirect-resolve" + sfx, [&](PassBuilder& b) {
     ImageHandle part = b.read(partial), mk = b.read(mask), direct = b.read(in.direct);
     BufferHandle s = b.read(slots);
     const ImageDesc desc{p.width, p.height, ImageFormat::RGBA32F};
-    out.indirect = b.write(b.create("indirect-radiance", desc));
-    out.combined = b.write(b.create("combined-radiance", desc));
+    out.indirect = b.write(b.create("indirect-radiance" + sfx, desc));
+    out.combined = b.write(b.create("combined-radiance" + sfx, desc));
     return [=, o = out](PassContext& ctx) {
       static const vk::BindingDecl bindings[] = {
           {SGB_INDIRECT_RESOLVE_BINDING_PARTIAL, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},

@@ -6,6 +6,7 @@
 // variant is a specialization of the pipeline.
 #include <cstdint>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include <glm/glm.hpp>
@@ -44,11 +45,18 @@ struct IndirectInputs {
   graph::BufferHandle table;                   // vertex-visibility's table
   VkBufferView table_texels = VK_NULL_HANDLE;  // its RG32F texel view
   graph::ImageHandle spec_lobe, spec_color;    // the SG direct pass's
+  // The screen's G-buffer at x_k's pixel, where it is not the pixels' own (the antialiasing stack's
+  // gather looks x_k up on the base frame: lookup, spec_lobe and spec_color are then the base's
+  // too). Invalid: geometric and barycentrics.
+  graph::ImageHandle screen_geometric, screen_barycentrics;
 };
 
 struct IndirectParams {
   Camera camera;
-  uint32_t width = 0, height = 0;
+  uint32_t width = 0, height = 0;  // the pixels shaded (the antialiasing stack: W x L H_padded)
+  uint32_t screen_height = 0;      // the screen the lookups read is width x screen_height (0: height)
+  glm::vec2 pixel_offset{0.0f};    // the screen's sub-pixel offset (its G-buffer's camera rays)
+  std::string name_suffix;         // appended to the passes' and resources' names ("-aa")
   uint32_t samples = 16;          // N_s
   uint32_t seed = 1;
   float depth_tolerance = 0.3f;   // a screen hit within this fraction of the distance of x_k

@@ -91,12 +91,12 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
   // baked, or no lobe as sharp as a sun) the pass is left out and sg-direct, compiled without the
   // mask's read, gets a 1x1 stand-in.
   ImageHandle sun_mask;
-  if (traced) g.add_pass("sun-shadow", [&](PassBuilder& b) {
+  if (traced) g.add_pass("sun-shadow" + p.name_suffix, [&](PassBuilder& b) {
     BufferHandle lobes = b.read(in.lobes, Access::UniformRead);
     b.read(in.scene.bvh.nodes, Access::SampledRead);
     b.read(in.scene.bvh.triangles, Access::SampledRead);
     ImageHandle position = b.read(in.position), geometric = b.read(in.geometric);
-    sun_mask = b.write(b.create("sun-shadow-mask", ImageDesc{p.width, p.height, ImageFormat::R32UI}));
+    sun_mask = b.write(b.create("sun-shadow-mask" + p.name_suffix, ImageDesc{p.width, p.height, ImageFormat::R32UI}));
     return [=, mask = sun_mask, nodes = in.scene.bvh.node_texels, tris = in.scene.bvh.triangle_texels](PassContext& ctx) {
       static const vk::BindingDecl bindings[] = {
           {SGB_SUN_SHADOW_BINDING_LOBES, VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER},
@@ -123,7 +123,7 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
   });
 
   SgDirectOutputs out;
-  g.add_pass("sg-direct", [&](PassBuilder& b) {
+  g.add_pass("sg-direct" + p.name_suffix, [&](PassBuilder& b) {
     b.read(in.scene.vertices, Access::SampledRead);
     b.read(in.scene.triangles, Access::SampledRead);
     b.read(in.scene.materials, Access::SampledRead);
@@ -136,14 +136,14 @@ SgDirectOutputs add_sg_direct_pass(Graph& g, const SgDirectInputs& in, const SgD
       return used ? ImageDesc{p.width, p.height, format} : ImageDesc{1, 1, format};
     };
     ImageHandle mask = traced ? b.read(sun_mask)
-                              : b.write(b.create("sun-shadow-mask", sized(false, ImageFormat::R32UI)), Access::StorageReadWrite);
+                              : b.write(b.create("sun-shadow-mask" + p.name_suffix, sized(false, ImageFormat::R32UI)), Access::StorageReadWrite);
     ImageHandle position = b.read(in.position), normal = b.read(in.normal), geometric = b.read(in.geometric),
                 bary = b.read(in.barycentrics), background = b.read(in.background);
-    out.diffuse = b.write(b.create("direct-diffuse", sized(p.layers, ImageFormat::RGBA32F)));
-    out.spec_lobe = b.write(b.create("direct-spec-lobe", sized(p.layers, ImageFormat::RGBA32F)));
-    out.spec_color = b.write(b.create("direct-spec-color", sized(p.layers, ImageFormat::RGBA32F)));
-    out.total = b.write(b.create("direct-radiance", sized(true, ImageFormat::RGBA32F)));
-    const ImageHandle lookup = b.write(b.create("indirect-lookup", sized(p.lookup, ImageFormat::RGBA32UI)));
+    out.diffuse = b.write(b.create("direct-diffuse" + p.name_suffix, sized(p.layers, ImageFormat::RGBA32F)));
+    out.spec_lobe = b.write(b.create("direct-spec-lobe" + p.name_suffix, sized(p.layers, ImageFormat::RGBA32F)));
+    out.spec_color = b.write(b.create("direct-spec-color" + p.name_suffix, sized(p.layers, ImageFormat::RGBA32F)));
+    out.total = b.write(b.create("direct-radiance" + p.name_suffix, sized(true, ImageFormat::RGBA32F)));
+    const ImageHandle lookup = b.write(b.create("indirect-lookup" + p.name_suffix, sized(p.lookup, ImageFormat::RGBA32UI)));
     if (p.lookup) out.lookup = lookup;
     return [=, o = out, lookup = lookup, table = in.table_texels, lut = in.cosine_lut_texels, scene = in.scene](PassContext& ctx) {
       static const vk::BindingDecl bindings[] = {

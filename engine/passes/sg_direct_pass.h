@@ -8,6 +8,7 @@
 //     and the total direct radiance (the background where nothing was hit).
 #include <cstdint>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include <glm/glm.hpp>
@@ -85,6 +86,7 @@ struct SgDirectParams {
   // the pass shades those and gives the others the background's outputs from a variant that reads
   // one image (41% of the paper scene's tiles at 512x512 see only sky). None: every tile.
   std::optional<glm::uvec4> geometry_tiles;
+  std::string name_suffix;  // appended to the passes' and resources' names ("-aa": the antialiasing stack)
 };
 
 struct SgDirectOutputs {

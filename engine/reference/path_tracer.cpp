@@ -18,6 +18,7 @@
 #include "scene/embree_scene.h"
 #include "scene/ray_sets.h"
 #include "scene/scene.h"
+#include "core/pixel_samples.h"
 
 namespace sgb::reference {
 
@@ -38,6 +39,20 @@ const char* to_string(LightSampling sampling) {
     case LightSampling::BrdfOnly: return "brdf";
   }
   return "?";
+}
+
+const char* to_string(PixelFilter filter) {
+  switch (filter) {
+    case PixelFilter::Box: return "box";
+    case PixelFilter::PixelCentre: return "pixel-centre";
+  }
+  return "?";
+}
+
+PixelFilter parse_pixel_filter(const std::string& name) {
+  for (PixelFilter f : {PixelFilter::Box, PixelFilter::PixelCentre})
+    if (name == to_string(f)) return f;
+  throw InputError(fmt::format("pixel filter '{}' is not known; expected box or pixel-centre", name));
 }
 
 Mode parse_mode(const std::string& name) {
@@ -355,9 +370,10 @@ ReferenceImage ReferenceTracer::render(const ReferenceSettings& st) const {
   std::vector<gpu::RayHit> primary_hits;  // pixel-centre rays are the same for every sample
   std::vector<ThreadStats> stats(threads);
 
+  const bool centre = st.filter == PixelFilter::PixelCentre;
   const auto pixel_ray = [&](uint32_t x, uint32_t y, double jx, double jy) {
     glm::vec3 d;
-    if (!st.jitter) {
+    if (centre) {
       d = camera_direction(basis, x, y, w, h);
     } else {
       const float ndc_x = float((double(x) + jx) / double(w) * 2.0 - 1.0);
@@ -390,7 +406,7 @@ ReferenceImage ReferenceTracer::render(const ReferenceSettings& st) const {
     return std::chrono::duration<double>(now() - t).count();
   };
 
-  if (!st.jitter) {
+  if (centre) {
     const auto primary_start = now();
     primary_hits.resize(pixels);
     run_parallel([&](uint32_t t, uint32_t tile) {
@@ -417,8 +433,8 @@ ReferenceImage ReferenceTracer::render(const ReferenceSettings& st) const {
                                    : 0.0;
         out.variance.texels[3 * p + c] = float(var / double(spp));
       }
-      out.coverage.texels[p] = st.jitter ? float(double(covered[p]) / double(spp))
-                                         : (primary_hits[p].triangle != SGB_BVH_INVALID ? 1.0f : 0.0f);
+      out.coverage.texels[p] = !centre ? float(double(covered[p]) / double(spp))
+                                       : (primary_hits[p].triangle != SGB_BVH_INVALID ? 1.0f : 0.0f);
     }
     out.time_ms = traced_s * 1e3;
     for (const ThreadStats& s : stats) {
@@ -453,15 +469,17 @@ ReferenceImage ReferenceTracer::render(const ReferenceSettings& st) const {
       ThreadStats& ts = stats[t];
       for_tile_pixels(tile, [&](uint32_t x, uint32_t y) {
         const size_t p = size_t(y) * w + x;
-        // Without jitter every sample starts with the pixel-centre ray and its cached hit.
-        const gpu::Ray centre_ray = st.jitter ? gpu::Ray{} : pixel_ray(x, y, 0.5, 0.5);
+        // At pixel centres every sample starts with the centre ray and its cached hit; the box
+        // filter's sample s takes the pixel's scrambled sequence point s.
+        const gpu::Ray centre_ray = centre ? pixel_ray(x, y, 0.5, 0.5) : gpu::Ray{};
+        const glm::uvec2 scramble = pixel_sample_scramble(st.seed, p);
         for (uint32_t s = s0; s < s1; ++s) {
           Rng rng(st.seed, p, s);
           gpu::Ray ray = centre_ray;
           gpu::RayHit hit;
-          if (st.jitter) {
-            const double jx = rng.next(), jy = rng.next();
-            ray = pixel_ray(x, y, jx, jy);
+          if (!centre) {
+            const glm::dvec2 j = pixel_sample(s, scramble);
+            ray = pixel_ray(x, y, j.x, j.y);
             hit = m.embree->intersect(ray);
             ++ts.rays;
             if (hit.triangle != SGB_BVH_INVALID) ++covered[p];

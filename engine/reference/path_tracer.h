@@ -10,9 +10,10 @@
 //   indirect  2 only: light reflected exactly twice (the paper's one bounce);
 //   combined  0, 1 and 2: direct + indirect, what the renderer's final image approximates;
 //   full      0 .. max_depth (Russian roulette from the third reflection on).
-// Rays go through pixel centres by default, exactly as the G-buffer's, so that images compare
-// pixel for pixel with the renderer's (which does not antialias); `jitter` spreads them over
-// the pixel (box filter) instead.
+// Pixels are areas (METHOD.md section 5): by default sample s of a pixel goes through the
+// scrambled (0,2)-sequence's point s over the pixel's square (core/pixel_samples.h: stratified at
+// every power of two, a box filter). PixelFilter::PixelCentre sends every ray through the pixel
+// centre instead, as the renderer's unantialiased G-buffer does: a check, never a truth.
 //
 // Determinism: sample s of pixel p draws from Rng(seed, p, s) and is accumulated in sample order
 // by one thread, so an image is bit-identical for any thread count or pass split, and the
@@ -34,12 +35,15 @@ namespace sgb::reference {
 
 enum class Mode { Direct, Indirect, Combined, Full };
 enum class LightSampling { Mis, LightOnly, BrdfOnly };  // the single-technique modes are for tests
+enum class PixelFilter { Box, PixelCentre };
 
 const char* to_string(Mode mode);
 const char* to_string(LightSampling sampling);
+const char* to_string(PixelFilter filter);  // "box", "pixel-centre"
 // Throws sgb::InputError listing the accepted names.
 Mode parse_mode(const std::string& name);
 LightSampling parse_light_sampling(const std::string& name);
+PixelFilter parse_pixel_filter(const std::string& name);
 
 struct RenderProgress {
   uint32_t spp = 0;         // samples per pixel done
@@ -51,7 +55,7 @@ struct RenderProgress {
 struct ReferenceImage {
   ImageF radiance;  // RGB, the mean of the samples
   ImageF variance;  // RGB, the variance of that mean (sample variance / spp); 0 at 1 spp
-  ImageF coverage;  // 1 channel: 1 where the pixel's centre ray hits geometry (jitter: the share of samples)
+  ImageF coverage;  // 1 channel: the share of the pixel's samples whose camera ray hits geometry (pixel centre: 0 or 1)
   uint32_t spp = 0;
   double time_ms = 0.0;      // tracing only (the Embree scene is built before)
   uint64_t rays = 0;         // rtcIntersect1 + rtcOccluded1 calls
@@ -66,7 +70,7 @@ struct ReferenceSettings {
   Mode mode = Mode::Combined;
   uint32_t max_depth = 8;       // full mode: most reflections per path (>= 1)
   uint64_t seed = 1;
-  bool jitter = false;
+  PixelFilter filter = PixelFilter::Box;
   bool background = true;       // the environment seen by the camera counts as direct light
   LightSampling sampling = LightSampling::Mis;
   uint32_t threads = 0;         // 0: all cores

@@ -54,7 +54,7 @@ void write_reference_exr(const std::string& path, const ReferenceImage& image, c
       ImageAttribute::string(k + "seed", std::to_string(settings.seed)),
       ImageAttribute::string(k + "sampling", to_string(settings.sampling)),
       ImageAttribute::integer(k + "max_depth", settings.max_depth),
-      ImageAttribute::integer(k + "jitter", settings.jitter ? 1 : 0),
+      ImageAttribute::string(k + "filter", to_string(settings.filter)),
       ImageAttribute::integer(k + "background", settings.background ? 1 : 0),
       ImageAttribute::integer(k + "invalid_samples", int64_t(std::min<uint64_t>(image.invalid_samples, INT32_MAX))),
       ImageAttribute::integer(k + "tracer_version", kTracerVersion),
@@ -144,7 +144,7 @@ std::string cache_key(const CacheInputs& in, const ReferenceSettings& st) {
   j["max_depth"] = st.mode == Mode::Full ? st.max_depth : 0;
   j["sampling"] = to_string(st.sampling);
   j["seed"] = std::to_string(st.seed);
-  j["jitter"] = st.jitter;
+  j["filter"] = to_string(st.filter);
   j["background"] = st.background;
   return j.dump();
 }

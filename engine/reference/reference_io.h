@@ -4,11 +4,11 @@
 // A reference EXR holds R, G, B (the estimate), variance.R/G/B (the per-pixel variance of that
 // estimate), coverage (1 where the centre ray hits geometry), and the header attributes
 //   sgbounce:reference:spp, :time_ms, :rays, :rays_per_second, :mode, :seed, :sampling,
-//   :max_depth, :jitter, :key (the cache key below), plus whatever the caller adds.
+//   :max_depth, :filter, :key (the cache key below), plus whatever the caller adds.
 //
 // The cache holds renders with a fixed sample count, keyed by everything that changes the image:
 // a hash of the scene's geometry and materials, of the environment texels, its rotation and
-// intensity, the camera, the size, mode, depth, sampling, seed, jitter and spp, and the tracer's
+// intensity, the camera, the size, mode, depth, sampling, seed, pixel filter and spp, and the tracer's
 // version: kTracerVersion and a hash of the tracer's sources made by the build, so that editing
 // the tracer makes every cached reference stale without anyone remembering to bump a number
 // (a stale truth from a buggy BRDF once failed a convergence test here). The file is named after
@@ -30,7 +30,7 @@ struct Scene;
 
 namespace sgb::reference {
 
-constexpr int kTracerVersion = 1;
+constexpr int kTracerVersion = 2;  // 2: stratified box filter by default, the filter in the key
 
 void write_reference_exr(const std::string& path, const ReferenceImage& image, const ReferenceSettings& settings,
                          const std::string& key, std::vector<ImageAttribute> extra = {});

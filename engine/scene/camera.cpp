@@ -34,16 +34,16 @@ bool project_direction(const Camera& camera, uint32_t width, uint32_t height, co
   return true;
 }
 
-gpu::CameraRays camera_ray_basis(const Camera& camera, uint32_t width, uint32_t height) {
+gpu::CameraRays camera_ray_basis(const Camera& camera, uint32_t width, uint32_t height, glm::vec2 pixel_offset) {
   const CameraFrame f = camera_frame(camera);
   const float aspect = float(width) / float(height);
-  return gpu::CameraRays{glm::vec4(camera.eye, 1.0f), glm::vec4(f.right * f.tan_half_fov * aspect, 0.0f),
-                         glm::vec4(f.up * f.tan_half_fov, 0.0f), glm::vec4(f.forward, 0.0f)};
+  return gpu::CameraRays{glm::vec4(camera.eye, 1.0f), glm::vec4(f.right * f.tan_half_fov * aspect, pixel_offset.x),
+                         glm::vec4(f.up * f.tan_half_fov, pixel_offset.y), glm::vec4(f.forward, 0.0f)};
 }
 
 glm::vec3 camera_direction(const gpu::CameraRays& c, uint32_t x, uint32_t y, uint32_t width, uint32_t height) {
-  const float ndc_x = (float(x) + 0.5f) / float(width) * 2.0f - 1.0f;
-  const float ndc_y = (float(y) + 0.5f) / float(height) * 2.0f - 1.0f;
+  const float ndc_x = (float(x) + 0.5f + c.right.w) / float(width) * 2.0f - 1.0f;
+  const float ndc_y = (float(y) + 0.5f + c.up.w) / float(height) * 2.0f - 1.0f;
   return glm::normalize(glm::vec3(c.forward) + ndc_x * glm::vec3(c.right) - ndc_y * glm::vec3(c.up));
 }
 

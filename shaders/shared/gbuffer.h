@@ -13,7 +13,7 @@
 #define SGB_GBUFFER_BINDING_TRIANGLES 1  // samplerBuffer, BVH triangles
 #define SGB_GBUFFER_BINDING_VERTICES 2   // RGBA32F uniform texel buffer of SceneVertex (2 texels each), read
 #define SGB_GBUFFER_BINDING_INDICES 3    // RGBA32UI uniform texel buffer of SceneTriangle, read
-// (binding 4 is free: the G-buffer keeps the material index, not the material)
+#define SGB_GBUFFER_BINDING_AA_TILES 4  // gbuffer-aa only: aa-classify's r32ui tile counts, read
 #define SGB_GBUFFER_BINDING_ENV 5        // storage buffer of RGB float environment texels, read
 #define SGB_GBUFFER_BINDING_RADIANCE 6   // rgba32f storage image, written
 // The G-buffer itself: one rgba32f storage image per attribute, written; each later pass binds
@@ -27,6 +27,10 @@
 #define SGB_GBUFFER_BINDING_BARY 10      // xy: barycentrics of v1, v2 (Embree's u, v); z: 1 where the camera sees the
                                          // triangle's back (the normals were turned to face it), else 0; w: 0
 #define SGB_GBUFFER_ATTRIBUTE_BYTES 16   // per pixel and attribute
+#define SGB_GBUFFER_FLAG_NO_BACKGROUND 1u  // misses: radiance 0, alpha 0 (render --no-background)
+// gbuffer-aa: bits 8-15 the rotation of layer 0 in the pattern's block, bits 16-23 the block's size S.
+#define SGB_GBUFFER_FLAG_AA_ROTATION_SHIFT 8u
+#define SGB_GBUFFER_FLAG_AA_SAMPLES_SHIFT 16u
 
 SGB_GPU_BEGIN
 // The scene as the shading passes see it (one entry per scene vertex / triangle / material).
@@ -53,13 +57,20 @@ struct GBufferParams {
   uint width;
   uint height;
   uint triangle_count;  // 0: no geometry, every pixel is background
+  uint flags;           // SGB_GBUFFER_FLAG_*
+  // gbuffer-aa (shared/antialias.h): width x height is the stack; the screen is width x
+  // screen_height; layer k's offset is centred pixel sample aa_first + (rotation + k) mod S
+  // (rotation and S in flags).
+  uint screen_height;
+  uint aa_first;
   uint pad0;
+  uint pad1;
 };
 SGB_GPU_END
 SGB_CHECK_SIZE(sgb::gpu::SceneVertex, 32)
 SGB_CHECK_SIZE(sgb::gpu::SceneTriangle, 16)
 SGB_CHECK_SIZE(sgb::gpu::SceneMaterial, 32)
-SGB_CHECK_SIZE(sgb::gpu::GBufferParams, 112)
+SGB_CHECK_SIZE(sgb::gpu::GBufferParams, 128)
 SGB_CHECK_OFFSET(sgb::gpu::GBufferParams, env, 64)
 SGB_CHECK_OFFSET(sgb::gpu::GBufferParams, width, 96)
 SGB_CHECK_OFFSET(sgb::gpu::GBufferParams, triangle_count, 104)

@@ -84,6 +84,8 @@
 #define SGB_INDIRECT_MAX_DEFERRED_SAMPLES 32u
 #define SGB_INDIRECT_BINDING_QUEUE 21       // gather: IndirectQueue, written (count by atomicAdd)
 #define SGB_INDIRECT_BINDING_MASK 22        // gather: r32ui, bit k set = sample k queued, written
+#define SGB_INDIRECT_BINDING_SCREEN_GEOMETRIC 23  // the screen's gbuffer-geometric (the base frame's), read at x_k's pixel
+#define SGB_INDIRECT_BINDING_SCREEN_BARY 24       // the screen's gbuffer-barycentrics, read at x_k's pixel
 #define SGB_INDIRECT_QUEUE_HEADER_UVEC4 1   // the queue's first uvec4: x count
 
 // indirect-fallback bindings (push constants IndirectParams, specialization as the gather's)
@@ -128,7 +130,10 @@ struct IndirectParams {
   uint lobe_count;         // K (glossy variant)
   uint tile_x;             // this dispatch's first tile (SGB_INDIRECT_GROUP_X x _Y pixels): work group
   uint tile_y;             //   (i, j) covers tile (tile_x + i, tile_y + j)
-  uint pad2;
+  // The screen the lookups read is width x screen_height (the camera's sub-pixel offset in
+  // camera.right.w / up.w); the pixels shaded are width x height: the same, or the antialiasing
+  // stack's (shared/antialias.h).
+  uint screen_height;
 };
 SGB_GPU_END
 SGB_CHECK_SIZE(sgb::gpu::IndirectParams, 128)

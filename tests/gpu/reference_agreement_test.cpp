@@ -54,6 +54,7 @@ TEST_F(ReferenceAgreementTest, CoverageAndBackgroundMatchTheRenderer) {
     st.height = h;
     st.spp = 1;
     st.mode = reference::Mode::Direct;
+    st.filter = reference::PixelFilter::PixelCentre;  // the renderer's --aa off rays
     const reference::ReferenceImage ref = tracer.render(st);
 
     const reference::EnvironmentLight env(map.radiance, rotation, 0.7);

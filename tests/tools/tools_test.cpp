@@ -895,8 +895,10 @@ TEST(RenderTool, CombinedModeAddsTheIndirectLayers) {
     }
   // Uniform sampling: the same indirect light on average (64 samples, the image's mean), noisier.
   const std::string cos_out = dir + "/cos.exr", uni_out = dir + "/uniform.exr";
-  ToolRun c = run(base + " --mode indirect --samples 64 --out " + cos_out);
-  ToolRun u = run(base + " --mode indirect --samples 64 --hemisphere uniform --out " + uni_out);
+  // (One sample per pixel: antialiasing's sub-samples, with N_s / S samples each, would make the
+  // 24x24 image's mean noisier than the check's 10%; the hemisphere is what is compared here.)
+  ToolRun c = run(base + " --mode indirect --aa off --samples 64 --out " + cos_out);
+  ToolRun u = run(base + " --mode indirect --aa off --samples 64 --hemisphere uniform --out " + uni_out);
   ASSERT_EQ(c.exit_code, 0) << c.output;
   ASSERT_EQ(u.exit_code, 0) << u.output;
   ExrContents ce = read_exr(cos_out), ue = read_exr(uni_out);

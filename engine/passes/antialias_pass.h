@@ -1,0 +1,46 @@
+#pragma once
+// Antialiasing (issue 24; layouts and the method in shaders/shared/antialias.h): "aa-classify"
+// decides per 8x8 tile how many sub-samples its pixels get, "aa-accumulate" averages a pixel's
+// sub-samples (box filter). The sub-samples themselves are the frame's passes run over a stack of
+// layers (gbuffer-aa, then sun-shadow, sg-direct and the gather with the suffix "-aa"), put
+// together by FrameRenderer::render.
+#include <cstdint>
+#include <string>
+
+#include "graph/render_graph.h"
+
+namespace sgb::passes {
+
+// Rows per layer of the stack: the screen's height padded to whole tiles.
+inline constexpr uint32_t aa_layer_pitch(uint32_t height) { return (height + 7u) / 8u * 8u; }
+
+struct AaClassifyInputs {
+  graph::ImageHandle position, normal, geometric;  // the base frame's G-buffer
+  graph::ImageHandle direct;                       // its direct radiance, background included
+};
+
+struct AaClassifyParams {
+  uint32_t width = 0, height = 0;
+  uint32_t samples = 4;    // S: what a tile that needs it gets
+  bool uniform = false;    // every tile gets S (--aa uniform)
+  // What counts as a difference between neighbours (shared/antialias.h AaClassifyParams).
+  float normal_cos = 0.95f;
+  float plane_distance = 0.02f;
+  float contrast = 0.25f;
+};
+
+// The tiles' counts: R32UI, ceil(width / 8) x ceil(height / 8).
+graph::ImageHandle add_aa_classify_pass(graph::Graph& graph, const AaClassifyInputs& in, const AaClassifyParams& params);
+
+struct AaAccumulateOutputs {
+  graph::ImageHandle radiance;  // the sum so far, or (last) the mean: RGBA32F width x height
+  graph::ImageHandle count;     // (last) R32F: the pixel's sub-sample count
+};
+
+// Adds the stack's layers (sub-samples first_layer + 1 .. first_layer + layers) that each tile
+// got to `sum` (the base frame's radiance, or an earlier batch's sum); `last`: divides by the count.
+AaAccumulateOutputs add_aa_accumulate_pass(graph::Graph& graph, graph::ImageHandle sum, graph::ImageHandle layers,
+                                           graph::ImageHandle tiles, uint32_t width, uint32_t height, uint32_t first_layer,
+                                           uint32_t layer_count, bool last, const std::string& name);
+
+}  // namespace sgb::passes
