@@ -12,6 +12,7 @@ layout(binding = SGB_AA_ACCUMULATE_BINDING_LAYERS, rgba32f) uniform readonly ima
 layout(binding = SGB_AA_ACCUMULATE_BINDING_TILES, r32ui) uniform readonly uimage2D tiles;
 layout(binding = SGB_AA_ACCUMULATE_BINDING_OUT, rgba32f) uniform writeonly image2D out_sum;
 layout(binding = SGB_AA_ACCUMULATE_BINDING_COUNT, r32f) uniform writeonly image2D out_count;
+layout(binding = SGB_AA_ACCUMULATE_BINDING_ADDEND, rgba32f) uniform readonly image2D addend;
 layout(push_constant, std430) uniform Params { AaAccumulateParams params; };
 
 void main() {
@@ -24,7 +25,9 @@ void main() {
   uint n = min(params.layers, count > params.first_layer + 1u ? count - params.first_layer - 1u : 0u);
   for (uint l = 0u; l < n; ++l) sum += imageLoad(layers, pixel + ivec2(0, int(l) * pitch));
   if (params.last != 0u) {
-    imageStore(out_sum, pixel, sum / float(count));
+    vec4 mean = sum / float(count);
+    if (params.add != 0u) mean.rgb = params.mean_weight * mean.rgb + imageLoad(addend, pixel).rgb;
+    imageStore(out_sum, pixel, mean);
     imageStore(out_count, pixel, vec4(float(count)));
   } else {
     imageStore(out_sum, pixel, sum);

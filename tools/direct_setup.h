@@ -34,8 +34,9 @@ struct DirectFlags {
   std::string env_cache = default_env_fit_cache_dir();
   std::string aa = "adaptive";      // off | uniform | adaptive (FrameSettings::aa)
   uint32_t pixel_samples = 4;       // S: the most sub-samples a pixel gets
-  uint32_t aa_indirect_samples = 0; // N_s of each sub-sample (0: N_s / S)
+  uint32_t aa_indirect_samples = 0; // N_s of each sub-sample (0: the base sample's indirect light)
   bool no_background = false;
+  uint32_t seed = 1;                // the indirect samples' sequence
 };
 
 inline void add_direct_flags(CLI::App& app, DirectFlags& f) {
@@ -97,9 +98,11 @@ inline void add_direct_flags(CLI::App& app, DirectFlags& f) {
       ->check(CLI::Range(1u, 64u))
       ->capture_default_str();
   app.add_option("--aa-indirect-samples", f.aa_indirect_samples,
-                 "indirect samples of each antialiasing sub-sample (default 0: N_s / S, at least 1)")
+                 "indirect samples each antialiasing sub-sample gathers (default 0: the sub-samples shade direct light "
+                 "and the pixel keeps its base sample's indirect light)")
       ->check(CLI::Range(0u, 4096u))
       ->capture_default_str();
+  app.add_option("--seed", f.seed, "seed of the indirect samples (the same seed gives the same image)")->capture_default_str();
   app.add_flag("--no-background", f.no_background,
                "black where primary rays escape, alpha = the pixel's covered share (to compare with renderers that hide "
                "emitters)");
@@ -164,6 +167,7 @@ inline void apply_direct(const DirectSetup& d, const DirectFlags& f, FrameSettin
   s.aa = parse_antialiasing(f.aa);
   s.pixel_samples = f.pixel_samples;
   s.aa_indirect_samples = f.aa_indirect_samples;
+  s.seed = f.seed;
   s.background = !f.no_background;
   if (!d.direct) return;
   s.shading = !d.indirect ? Shading::Direct : (f.mode == "indirect" ? Shading::Indirect : Shading::Combined);

@@ -148,8 +148,8 @@ int main(int argc, char** argv) {
                  "adds each pixel's variance estimate (variance.R/G/B) and the frame count")
       ->check(CLI::Range(1u, 1u << 20));
   app.add_option("--time-budget", time_budget,
-                 "progressive still: keep accumulating frames while the next one fits in this many seconds (with "
-                 "--accumulate N: at most N)")
+                 "progressive still: keep accumulating frames while the next one fits in this many seconds of GPU time "
+                 "(the passes' timestamps; pipeline compiles and the bake are not counted; with --accumulate N: at most N)")
       ->check(CLI::Range(0.001, 1e7));
   app.add_flag("--no-aovs", no_aovs, "write only the radiance (R, G, B, A), not the G-buffer layers");
   app.add_flag("--half", half, "store half floats instead of float32 (values above 65504 become Inf)");

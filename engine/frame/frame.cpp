@@ -148,13 +148,31 @@ Antialiasing parse_antialiasing(const std::string& name) {
 
 namespace {
 uint32_t aa_samples_per_frame(const FrameSettings& s) { return s.aa == Antialiasing::Off ? 1u : s.pixel_samples; }
+// The base sample's place in frame f's block of S points: frame 0's is the point nearest the
+// pixel's centre (the base sample alone carries the pixel's indirect light when the sub-samples
+// reuse it, and a point sample off the centre errs by the gradient: the indirect layer's relMSE
+// against its box-filtered truth was 0.037 from the S = 4 block's first point, 0.35 pixels off
+// each axis, against 0.027 from the centre), then the next point each frame, so that over frames
+// the base visits every stratum.
+uint32_t aa_base_rotation(uint32_t frame, uint32_t samples) {
+  uint32_t nearest = 0;
+  float best = 1e30f;
+  for (uint32_t j = 0; j < samples; ++j) {
+    const glm::vec2 d = centred_pixel_sample(j, samples) - 0.5f;
+    if (glm::dot(d, d) < best) {
+      best = glm::dot(d, d);
+      nearest = j;
+    }
+  }
+  return (nearest + frame) % samples;
+}
 }  // namespace
 
 glm::vec2 base_pixel_offset(const FrameSettings& s) {
   if (s.base_offset) return *s.base_offset;
   if (s.aa == Antialiasing::Off && !s.jitter) return glm::vec2(0.0f);
   const uint32_t S = aa_samples_per_frame(s);
-  return centred_pixel_sample(s.aa_frame * S + s.aa_frame % S, S) - 0.5f;
+  return centred_pixel_sample(s.aa_frame * S + aa_base_rotation(s.aa_frame, S), S) - 0.5f;
 }
 
 bool is_glossy(const Material& m) { return m.metallic > 0.0f || m.roughness < kGlossyRoughness; }
@@ -452,6 +470,8 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
       ip.lobe_count = lobe_count_;
       ip.env_intensity = s.env_intensity;
       ip.pixel_offset = offset;
+      // Antialiasing that reuses the base sample's indirect light needs it on its own.
+      if (antialias && s.aa_indirect_samples == 0) ip.write_indirect = true;
       const passes::DistanceMapBuffers maps{map_rows_->import(g), map_coefficients_->import(g), map_rows_->texel_view(),
                                             map_coefficients_->texel_view(), map_resolution_, map_terms_, map_scale_, map_miss_below_};
       indirect_in = passes::IndirectInputs{scene, maps, primary.position, primary.normal, primary.geometric, primary.barycentrics,
@@ -484,8 +504,13 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
     // store about as much again).
     const uint64_t most = passes::gbuffer_max_pixels(context_.largest_device_local_heap_bytes()) / 2;
     const uint32_t per_batch = uint32_t(std::clamp<uint64_t>(most / (uint64_t(s.width) * pitch), 1, S - 1));
-    const uint32_t aa_samples = s.aa_indirect_samples ? s.aa_indirect_samples : std::max(1u, s.samples / S);
-    ImageHandle sum = radiance;
+    // The sub-samples' indirect light: gathered with aa_indirect_samples each, or (0) the base
+    // sample's reused: the sub-samples shade direct light only and the pixel's indirect light is
+    // its base sample's (its aliasing costs little: relMSE 0.00543 against 0.00524 gathered with
+    // N_s / S each on the paper scene, 256x192, S 4, for ~70 ms less; NOTES.md).
+    const bool gather_layers = indirect && s.aa_indirect_samples > 0;
+    const bool reuse_indirect = indirect && !gather_layers;
+    ImageHandle sum = reuse_indirect ? direct.total : radiance;
     // The indirect AOVs (direct and indirect light) are antialiased as the radiance is, so that
     // they still add up to it.
     const bool aa_layers = s.read_indirect_aovs && indirect_image.valid();
@@ -496,8 +521,8 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
       passes::GBufferAaParams ap;
       ap.first_sample = first + 1;
       ap.layers = layers;
-      ap.pattern_first = s.aa_frame * S;  // sub-sample i: point f S + (f mod S + i) mod S
-      ap.pattern_rotation = s.aa_frame % S;
+      ap.pattern_first = s.aa_frame * S;  // sub-sample i: point f S + (rotation + i) mod S
+      ap.pattern_rotation = aa_base_rotation(s.aa_frame, S);
       ap.samples = S;
       passes::GBufferOutputs stack = passes::add_gbuffer_aa_pass(
           g, {scene, texels, env_width_, env_height_},
@@ -519,7 +544,7 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
         dp.name_suffix = sfx;
         const passes::SgDirectOutputs sd = passes::add_sg_direct_pass(g, di, dp);
         layer_radiance = layer_direct = sd.total;
-        if (indirect) {
+        if (gather_layers) {
           passes::IndirectInputs ii = *indirect_in;
           ii.position = stack.position;
           ii.normal = stack.normal;
@@ -531,7 +556,7 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
           passes::IndirectParams ip = *indirect_params;
           ip.height = layers * pitch;
           ip.screen_height = s.height;
-          ip.samples = aa_samples;
+          ip.samples = s.aa_indirect_samples;
           ip.write_indirect = s.shading == Shading::Indirect || aa_layers;
           ip.geometry_tiles.reset();
           ip.name_suffix = sfx;
@@ -541,9 +566,13 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
         }
       }
       const bool last = first + layers >= S - 1;
+      // Reusing the base's indirect light: the mean direct light plus it (indirect mode: it alone).
+      ImageHandle addend;
+      if (reuse_indirect && last) addend = indirect_image;
       const passes::AaAccumulateOutputs acc = passes::add_aa_accumulate_pass(
           g, sum, layer_radiance, tiles, s.width, s.height, first, layers, last,
-          batch == 0 ? std::string("aa-accumulate") : fmt::format("aa-accumulate{}", batch + 1));
+          batch == 0 ? std::string("aa-accumulate") : fmt::format("aa-accumulate{}", batch + 1), addend,
+          s.shading == Shading::Indirect ? 0.0f : 1.0f);
       sum = acc.radiance;
       if (last) aa_count = acc.count;
       if (aa_layers) {
@@ -551,9 +580,10 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
         direct_sum = passes::add_aa_accumulate_pass(g, direct_sum, layer_direct, tiles, s.width, s.height, first, layers, last,
                                                     "aa-accumulate-direct" + n)
                          .radiance;
-        indirect_sum = passes::add_aa_accumulate_pass(g, indirect_sum, layer_indirect, tiles, s.width, s.height, first, layers,
-                                                      last, "aa-accumulate-indirect" + n)
-                           .radiance;
+        if (gather_layers)
+          indirect_sum = passes::add_aa_accumulate_pass(g, indirect_sum, layer_indirect, tiles, s.width, s.height, first,
+                                                        layers, last, "aa-accumulate-indirect" + n)
+                             .radiance;
       }
     }
     radiance = sum;
@@ -666,12 +696,11 @@ AccumulatedFrame render_accumulated(FrameRenderer& renderer, const FrameSettings
   AccumulatedFrame out;
   std::vector<double> sum, sum_sq;
   const auto start = std::chrono::steady_clock::now();
+  double fastest_ms = 1e300;
   for (uint32_t f = 0; frames == 0 || f < frames; ++f) {
-    if (f > 0 && time_budget_s > 0.0) {
-      const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-      // Stop before a frame that would overrun the budget (at the mean frame time so far).
-      if (elapsed + elapsed / double(f) > time_budget_s) break;
-    }
+    // Stop before a frame that would overrun the budget at the fastest frame so far (the first
+    // one also runs the once-per-lighting passes).
+    if (f > 0 && time_budget_s > 0.0 && (out.gpu_ms + fastest_ms) * 1e-3 > time_budget_s) break;
     FrameSettings s = settings;
     s.aa_frame = settings.aa_frame + f;
     s.seed = settings.seed + f;
@@ -695,7 +724,10 @@ AccumulatedFrame render_accumulated(FrameRenderer& renderer, const FrameSettings
       if (!out.aa_samples) out.aa_samples = ImageF(img.width, img.height, 1);
       for (size_t i = 0; i < r.aa_samples->texels.size(); ++i) out.aa_samples->texels[i] += r.aa_samples->texels[i];
     }
-    for (const graph::PassTiming& t : r.report.passes) out.gpu_ms += t.gpu_ms;
+    double frame_ms = 0.0;
+    for (const graph::PassTiming& t : r.report.passes) frame_ms += t.gpu_ms;
+    out.gpu_ms += frame_ms;
+    fastest_ms = std::min(fastest_ms, frame_ms);
     if (f == 0) out.first = std::move(r);
     ++out.frames;
   }

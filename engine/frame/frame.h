@@ -87,13 +87,16 @@ struct FrameSettings {
   // samples are the points f S .. f S + S - 1 of the (0,2)-sequence, moved by half a stratum (for
   // S a power of two: frame 0's are the strata centres of a (0, m, 2)-net, centred on the pixel;
   // one point in each of the S strata of every shape), sub-sample i at point f S + (j + i) mod S
-  // with j = f mod S, so that over frames the base samples (all a flat pixel gets) visit every
-  // stratum too. The pixel centre instead when aa is Off and jitter false.
+  // with j = (j_0 + f) mod S, j_0 frame 0's point nearest the centre: the base sample (all a flat
+  // pixel gets, and all the indirect light a pixel gets when the sub-samples reuse it) starts near
+  // the centre and over frames visits every stratum. The pixel centre instead when aa is Off and jitter false.
   Antialiasing aa = Antialiasing::Off;
   uint32_t pixel_samples = 4;      // S, at most SGB_AA_MAX_SAMPLES
   bool jitter = false;             // aa Off: the base sample at its sequence point, not the centre
   uint32_t aa_frame = 0;           // this frame's index in an accumulation (render --accumulate)
-  uint32_t aa_indirect_samples = 0;  // N_s of each sub-sample (0: max(1, samples / S))
+  // Indirect light of each sub-sample: 0 reuses the base sample's (the sub-samples shade direct
+  // light only), N > 0 gathers N samples each.
+  uint32_t aa_indirect_samples = 0;
   float aa_normal_cos = 0.95f, aa_plane_distance = 0.02f, aa_contrast = 0.25f;  // aa-classify's thresholds
   bool read_aa_samples = false;    // read each pixel's sub-sample count back (FrameResult::aa_samples)
   bool background = true;          // false: black where primary rays escape, alpha = the covered share
@@ -148,8 +151,9 @@ struct AccumulatedFrame {
   double seconds = 0.0;      // wall time of the frames' renders
   double gpu_ms = 0.0;       // their passes' GPU time
 };
-// Renders `frames` frames (>= 1), or while the wall time stays under `time_budget_s` (> 0; at least
-// one frame, at most `frames` when that is > 0 too).
+// Renders `frames` frames (>= 1), or while the frames' GPU time (their passes' timestamps: what a
+// frame costs once the pipelines are compiled) stays under `time_budget_s` (> 0; at least one
+// frame, at most `frames` when that is > 0 too).
 AccumulatedFrame render_accumulated(FrameRenderer& renderer, const FrameSettings& settings, uint32_t frames,
                                     double time_budget_s = 0.0);
 

@@ -1,5 +1,6 @@
 #include "passes/antialias_pass.h"
 
+#include "core/error.h"
 #include "graph/graph_executor.h"
 #include "shared/antialias.h"
 
@@ -48,16 +49,21 @@ ImageHandle add_aa_classify_pass(Graph& g, const AaClassifyInputs& in, const AaC
 
 AaAccumulateOutputs add_aa_accumulate_pass(Graph& g, ImageHandle sum_in, ImageHandle layers_in, ImageHandle tiles_in,
                                            uint32_t width, uint32_t height, uint32_t first_layer, uint32_t layer_count,
-                                           bool last, const std::string& name) {
+                                           bool last, const std::string& name, ImageHandle addend_in, float mean_weight) {
+  if (addend_in.valid() && !last) throw Error("aa-accumulate: an addend only in the last batch");
   gpu::AaAccumulateParams push{};
   push.width = width;
   push.height = height;
   push.first_layer = first_layer;
   push.layers = layer_count;
   push.last = last ? 1u : 0u;
+  push.add = addend_in.valid() ? 1u : 0u;
+  push.mean_weight = mean_weight;
   AaAccumulateOutputs out;
   g.add_pass(name, [&](PassBuilder& b) {
     ImageHandle sum = b.read(sum_in), layers = b.read(layers_in), tiles = b.read(tiles_in);
+    // Without an addend the binding gets the sum's view, which the shader then never reads.
+    ImageHandle addend = addend_in.valid() ? b.read(addend_in) : sum;
     out.radiance = b.write(b.create(name + "-radiance", ImageDesc{width, height, ImageFormat::RGBA32F}));
     out.count = b.write(b.create(name + "-count", ImageDesc{last ? width : 1u, last ? height : 1u, ImageFormat::R32F}));
     return [=, o = out](PassContext& ctx) {
@@ -67,6 +73,7 @@ AaAccumulateOutputs add_aa_accumulate_pass(Graph& g, ImageHandle sum_in, ImageHa
           {SGB_AA_ACCUMULATE_BINDING_TILES, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_AA_ACCUMULATE_BINDING_OUT, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_AA_ACCUMULATE_BINDING_COUNT, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
+          {SGB_AA_ACCUMULATE_BINDING_ADDEND, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
       };
       vk::ComputePipeline& pipeline = ctx.pipeline("aa_accumulate", bindings, sizeof(gpu::AaAccumulateParams));
       ctx.bind(pipeline, vk::DescriptorWriter()
@@ -74,7 +81,8 @@ AaAccumulateOutputs add_aa_accumulate_pass(Graph& g, ImageHandle sum_in, ImageHa
                              .storage_image(SGB_AA_ACCUMULATE_BINDING_LAYERS, ctx.view(layers))
                              .storage_image(SGB_AA_ACCUMULATE_BINDING_TILES, ctx.view(tiles))
                              .storage_image(SGB_AA_ACCUMULATE_BINDING_OUT, ctx.view(o.radiance))
-                             .storage_image(SGB_AA_ACCUMULATE_BINDING_COUNT, ctx.view(o.count)));
+                             .storage_image(SGB_AA_ACCUMULATE_BINDING_COUNT, ctx.view(o.count))
+                             .storage_image(SGB_AA_ACCUMULATE_BINDING_ADDEND, ctx.view(addend)));
       ctx.push_constants(pipeline, push);
       ctx.dispatch((width + SGB_AA_GROUP_X - 1) / SGB_AA_GROUP_X, (height + SGB_AA_GROUP_Y - 1) / SGB_AA_GROUP_Y);
     };

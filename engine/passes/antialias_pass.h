@@ -39,8 +39,11 @@ struct AaAccumulateOutputs {
 
 // Adds the stack's layers (sub-samples first_layer + 1 .. first_layer + layers) that each tile
 // got to `sum` (the base frame's radiance, or an earlier batch's sum); `last`: divides by the count.
+// `addend` (valid only with `last`): added to the mean with weight `mean_weight` on the mean
+// (the base sample's indirect light, reused: mean direct + it, or it alone).
 AaAccumulateOutputs add_aa_accumulate_pass(graph::Graph& graph, graph::ImageHandle sum, graph::ImageHandle layers,
                                            graph::ImageHandle tiles, uint32_t width, uint32_t height, uint32_t first_layer,
-                                           uint32_t layer_count, bool last, const std::string& name);
+                                           uint32_t layer_count, bool last, const std::string& name,
+                                           graph::ImageHandle addend = {}, float mean_weight = 1.0f);
 
 }  // namespace sgb::passes

@@ -14,7 +14,8 @@
 //   that need it and marks the others' G-buffer SGB_AA_SKIPPED; sun-shadow, sg-direct and the
 //   gather skip marked tiles; the gather reads the base frame's screen (its lookup) for x_k.
 // "aa-accumulate" (shaders/aa_accumulate.comp): a pixel's mean over its sub-samples (box filter)
-//   and its sub-sample count (the aaSamples AOV).
+//   and its sub-sample count (the aaSamples AOV); optionally plus an addend (the base sample's
+//   indirect light, which the sub-samples reuse).
 #include "shared/common.h"
 
 #define SGB_AA_GROUP_X 8  // = kScreenTile: one work group per screen tile
@@ -36,6 +37,7 @@
 #define SGB_AA_ACCUMULATE_BINDING_TILES 2    // aa-tiles, read
 #define SGB_AA_ACCUMULATE_BINDING_OUT 3      // rgba32f W x H: the new sum, or (last) the mean, written
 #define SGB_AA_ACCUMULATE_BINDING_COUNT 4    // r32f W x H: the pixel's sub-sample count (last only), written
+#define SGB_AA_ACCUMULATE_BINDING_ADDEND 5   // rgba32f W x H: added to the mean (last, add only), read
 
 SGB_GPU_BEGIN
 struct AaClassifyParams {
@@ -55,9 +57,9 @@ struct AaAccumulateParams {
   uint first_layer;  // the stack's layer 0 holds sub-sample first_layer + 1
   uint layers;       // L
   uint last;         // 1: divide by the count and write it
+  uint add;          // 1 (last only): out = mean_weight * mean + addend (rgb; the mean's alpha)
+  float mean_weight;
   uint pad0;
-  uint pad1;
-  uint pad2;
 };
 SGB_GPU_END
 SGB_CHECK_SIZE(sgb::gpu::AaClassifyParams, 32)

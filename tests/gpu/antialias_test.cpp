@@ -131,7 +131,8 @@ TEST_F(AntialiasTest, TheStacksSubSampleIsTheFrameAtItsOffset) {
   single.aa = Antialiasing::Off;
   single.base_offset = base_pixel_offset(s);
   const FrameResult base = r.render(single);
-  // Frame 3's samples are points 6 and 7 (S = 2, frame.h); the base sample is point 6 + 3 mod 2.
+  // Frame 3's samples are points 6 and 7 (S = 2, frame.h); the base sample is point 6 + (0 + 3) mod 2
+  // (both of frame 0's points are as near the centre: the first is taken).
   EXPECT_EQ(*single.base_offset, centred_pixel_sample(7u, 2) - 0.5f);
   single.base_offset = centred_pixel_sample(6u, 2) - 0.5f;
   const FrameResult sub = r.render(single);
@@ -146,10 +147,10 @@ TEST_F(AntialiasTest, TheStacksSubSampleIsTheFrameAtItsOffset) {
   EXPECT_GT(mean_abs_difference(*base.radiance, *sub.radiance), 1e-4);
 }
 
-// The whole frame (direct + the gather with the fallback) in the stack: adaptive antialiasing's
-// pixels are the uniform mode's where it gave S samples and the base frame's elsewhere, bit for
-// bit; the image's mean stays the unantialiased one's (the sub-samples' indirect light is as
-// unbiased as the base's).
+// The whole frame in the stack, with the sub-samples' own gathers (and the fallback) or reusing
+// the base sample's indirect light: adaptive antialiasing's pixels are the uniform mode's where it
+// gave S samples and the base frame's elsewhere, bit for bit; the image's mean stays the
+// unantialiased one's (the sub-samples' indirect light is as unbiased as the base's).
 TEST_F(AntialiasTest, AdaptiveGivesTheUniformPixelsWhereItSpendsSamples) {
   const Scene scene = floor_and_wall();
   FrameRenderer r(*context);
@@ -164,49 +165,59 @@ TEST_F(AntialiasTest, AdaptiveGivesTheUniformPixelsWhereItSpendsSamples) {
   r.set_distance_maps(baked.parameters.map_resolution, baked.terms, baked.parameters.distance_scale, baked.mean,
                       baked.eigenvectors, baked.coefficients);
   set_sun_and_sky(r);
-  FrameSettings s;
-  s.width = 48;
-  s.height = 36;
-  s.camera = Camera{{-1.4f, 1.0f, 0.9f}, {0.6f, 0.3f, -0.2f}, {0.0f, 1.0f, 0.0f}, 50.0f};
-  s.shading = Shading::Combined;
-  s.samples = 8;
-  s.traced_shadow_sharpness = 1000.0f;
-  s.read_aa_samples = true;
-  s.pixel_samples = 4;
-  s.aa = Antialiasing::Uniform;
-  const FrameResult uniform = r.render(s);
-  s.aa = Antialiasing::Adaptive;
-  const FrameResult adaptive = r.render(s);
-  s.base_offset = base_pixel_offset(s);  // the base sample where the antialiased frames put it
-  s.aa = Antialiasing::Off;
-  const FrameResult base = r.render(s);
-  ASSERT_TRUE(uniform.radiance && adaptive.radiance && base.radiance && adaptive.aa_samples);
-  uint32_t spent = 0, flat = 0;
-  double mean_base = 0.0, mean_uniform = 0.0;
-  for (uint32_t y = 0; y < s.height; ++y)
-    for (uint32_t x = 0; x < s.width; ++x) {
-      const float count = adaptive.aa_samples->at(x, y, 0);
-      const ImageF& expected = count == 4.0f ? *uniform.radiance : *base.radiance;
-      for (uint32_t c = 0; c < 4; ++c) ASSERT_EQ(adaptive.radiance->at(x, y, c), expected.at(x, y, c)) << x << ", " << y;
-      (count == 4.0f ? spent : flat) += 1;
-      ASSERT_TRUE(count == 4.0f || count == 1.0f) << count;
-      for (uint32_t c = 0; c < 3; ++c) {
-        ASSERT_TRUE(std::isfinite(uniform.radiance->at(x, y, c)));
-        mean_base += base.radiance->at(x, y, c);
-        mean_uniform += uniform.radiance->at(x, y, c);
+  for (const uint32_t layer_samples : {0u, 2u}) {
+    SCOPED_TRACE(layer_samples ? "the sub-samples gather" : "the sub-samples reuse the base's indirect light");
+    FrameSettings s;
+    s.width = 48;
+    s.height = 36;
+    s.camera = Camera{{-1.4f, 1.0f, 0.9f}, {0.6f, 0.3f, -0.2f}, {0.0f, 1.0f, 0.0f}, 50.0f};
+    s.shading = Shading::Combined;
+    s.samples = 8;
+    s.traced_shadow_sharpness = 1000.0f;
+    s.read_aa_samples = true;
+    s.read_indirect_aovs = true;
+    s.pixel_samples = 4;
+    s.aa_indirect_samples = layer_samples;
+    s.aa = Antialiasing::Uniform;
+    const FrameResult uniform = r.render(s);
+    s.aa = Antialiasing::Adaptive;
+    const FrameResult adaptive = r.render(s);
+    s.base_offset = base_pixel_offset(s);  // the base sample where the antialiased frames put it
+    s.aa = Antialiasing::Off;
+    const FrameResult base = r.render(s);
+    ASSERT_TRUE(uniform.radiance && adaptive.radiance && base.radiance && adaptive.aa_samples && adaptive.indirect_aovs);
+    uint32_t spent = 0, flat = 0;
+    double mean_base = 0.0, mean_uniform = 0.0;
+    for (uint32_t y = 0; y < s.height; ++y)
+      for (uint32_t x = 0; x < s.width; ++x) {
+        const float count = adaptive.aa_samples->at(x, y, 0);
+        const ImageF& expected = count == 4.0f ? *uniform.radiance : *base.radiance;
+        for (uint32_t c = 0; c < 4; ++c) ASSERT_EQ(adaptive.radiance->at(x, y, c), expected.at(x, y, c)) << x << ", " << y;
+        (count == 4.0f ? spent : flat) += 1;
+        ASSERT_TRUE(count == 4.0f || count == 1.0f) << count;
+        for (uint32_t c = 0; c < 3; ++c) {
+          ASSERT_TRUE(std::isfinite(uniform.radiance->at(x, y, c)));
+          mean_base += base.radiance->at(x, y, c);
+          mean_uniform += uniform.radiance->at(x, y, c);
+          // The layers direct (0-2) and indirect (3-5) still add up to the antialiased radiance.
+          const ImageF& layers = *adaptive.indirect_aovs;
+          EXPECT_NEAR(layers.at(x, y, c) + layers.at(x, y, 3 + c), adaptive.radiance->at(x, y, c),
+                      1e-5f * (1.0f + adaptive.radiance->at(x, y, c)));
+        }
       }
-    }
-  EXPECT_GT(spent, 0u) << "no tile was found to need antialiasing";
-  EXPECT_GT(flat, 0u) << "every tile got S: nothing was skipped";
-  EXPECT_NEAR(mean_uniform / mean_base, 1.0, 0.03);
-  // The stack's passes have their own timestamps.
-  const auto ran = [&](const char* name) {
-    return std::any_of(adaptive.report.passes.begin(), adaptive.report.passes.end(),
-                       [&](const graph::PassTiming& t) { return t.name == name; });
-  };
-  for (const char* name : {"aa-classify", "gbuffer-aa", "sun-shadow-aa", "sg-direct-aa", "indirect-gather-aa",
-                           "indirect-fallback-aa", "indirect-resolve-aa", "aa-accumulate"})
-    EXPECT_TRUE(ran(name)) << name;
+    EXPECT_GT(spent, 0u) << "no tile was found to need antialiasing";
+    EXPECT_GT(flat, 0u) << "every tile got S: nothing was skipped";
+    EXPECT_NEAR(mean_uniform / mean_base, 1.0, 0.03);
+    // The stack's passes have their own timestamps.
+    const auto ran = [&](const char* name) {
+      return std::any_of(adaptive.report.passes.begin(), adaptive.report.passes.end(),
+                         [&](const graph::PassTiming& t) { return t.name == name; });
+    };
+    for (const char* name : {"aa-classify", "gbuffer-aa", "sun-shadow-aa", "sg-direct-aa", "aa-accumulate"})
+      EXPECT_TRUE(ran(name)) << name;
+    for (const char* name : {"indirect-gather-aa", "indirect-fallback-aa", "indirect-resolve-aa"})
+      EXPECT_EQ(ran(name), layer_samples > 0) << name;
+  }
 }
 
 // Moving every sample by half a pixel (to the pixels' corners): a point-sampled image sees other
