@@ -52,6 +52,10 @@ target_link_libraries(bvh_test PRIVATE sgb_engine)
 sgb_add_test(distance_rows_test unit unit/distance_rows_test.cpp)
 target_link_libraries(distance_rows_test PRIVATE sgb_engine)
 
+sgb_add_test(pixel_samples_test unit unit/pixel_samples_test.cpp)
+target_link_libraries(pixel_samples_test PRIVATE sgb_core glm::glm)
+target_include_directories(pixel_samples_test PRIVATE ${PROJECT_SOURCE_DIR}/engine)
+
 sgb_add_test(indirect_tiles_test unit unit/indirect_tiles_test.cpp)
 target_link_libraries(indirect_tiles_test PRIVATE sgb_engine)
 

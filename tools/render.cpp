@@ -220,8 +220,9 @@ int main(int argc, char** argv) {
       if (setup.indirect) add(indirect_aov_channel_names());
     }
     const bool aa_on = direct_flags.aa != "off" && direct_flags.pixel_samples > 1 && has_geometry;
-    if (aa_on) channels.push_back("aaSamples");
-    if (accumulating) channels.insert(channels.end(), {"variance.R", "variance.G", "variance.B"});
+    // (--no-aovs: the radiance alone.)
+    if (aa_on && !no_aovs) channels.push_back("aaSamples");
+    if (accumulating && !no_aovs) channels.insert(channels.end(), {"variance.R", "variance.G", "variance.B"});
     uint32_t skipped = 0;
     if (skip_existing) {
       std::vector<Job> todo;
@@ -260,7 +261,7 @@ int main(int argc, char** argv) {
     settings.read_direct_aovs = direct && !no_aovs;
     settings.read_indirect_aovs = setup.indirect && !no_aovs;
     settings.read_aovs = !no_aovs && renderer.bvh_stats() != nullptr;
-    settings.read_aa_samples = aa_on;
+    settings.read_aa_samples = aa_on && !no_aovs;
 
     if (sequence_mode) {
       fmt::print("render: frames {}-{} of scene '{}' ({}x{}) to {}: {}\n", range.first, range.last, m.name, settings.width,
@@ -387,7 +388,7 @@ int main(int argc, char** argv) {
       if (frame.direct_aovs) append_layers(*frame.direct_aovs, direct_aov_channel_names());
       if (frame.indirect_aovs) append_layers(*frame.indirect_aovs, indirect_aov_channel_names());
       if (frame.aa_samples) append_layers(*frame.aa_samples, {"aaSamples"});
-      if (accumulated) append_layers(accumulated->variance, {"variance.R", "variance.G", "variance.B"});
+      if (accumulated && !no_aovs) append_layers(accumulated->variance, {"variance.R", "variance.G", "variance.B"});
       if (written_channels != channels)
         throw Error(fmt::format("internal: the frame has layers {} where {} were expected", fmt::join(written_channels, " "),
                                 fmt::join(channels, " ")));

@@ -46,12 +46,17 @@ inline glm::dvec2 pixel_sample(uint32_t index, glm::uvec2 scramble) {
   return glm::dvec2(double(x >> 8), double(y >> 8)) * (1.0 / 16777216.0);
 }
 
-// The unscrambled sequence's point `index` moved by half a stratum of a block of S points, modulo
-// 1: the S points of every block of S (S a power of two) are then the centres of a (0, m, 2)-net's
-// strata, whose mean is the pixel's centre. Over blocks they fill the square as the sequence does.
+// The unscrambled sequence's point `index` moved by half a stratum of a block of S points, within
+// its stratum (1 / S wide in each coordinate; modulo its width): the S points of every block of S
+// (S a power of two) stay a (0, m, 2)-net, frame 0's block is the strata centres, whose mean is the
+// pixel's centre, and over blocks the points fill the square as the sequence does.
+inline uint32_t centred_coordinate(uint32_t x24, uint32_t samples) {
+  const uint32_t stride = 0x1000000u / (samples ? samples : 1u);
+  return x24 / stride * stride + (x24 % stride + stride / 2) % stride;
+}
 inline glm::vec2 centred_pixel_sample(uint32_t index, uint32_t samples) {
-  const uint32_t half = 0x800000u / (samples ? samples : 1u);
-  const uint32_t x = ((reverse_bits32(index) >> 8) + half) & 0xFFFFFFu, y = ((sobol_dimension1(index) >> 8) + half) & 0xFFFFFFu;
+  const uint32_t x = centred_coordinate(reverse_bits32(index) >> 8, samples);
+  const uint32_t y = centred_coordinate(sobol_dimension1(index) >> 8, samples);
   return glm::vec2(float(x), float(y)) * (1.0f / 16777216.0f);
 }
 

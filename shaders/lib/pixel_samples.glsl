@@ -15,10 +15,14 @@ vec2 sgb_pixel_sample(uint index, uvec2 scramble) {
   return vec2(float(x >> 8), float(y >> 8)) * (1.0 / 16777216.0);
 }
 
-// core/pixel_samples.h centred_pixel_sample.
+// core/pixel_samples.h centred_coordinate and centred_pixel_sample.
+uint sgb_centred_coordinate(uint x24, uint samples) {
+  uint stride = 0x1000000u / max(samples, 1u);
+  return x24 / stride * stride + (x24 % stride + stride / 2u) % stride;
+}
 vec2 sgb_centred_pixel_sample(uint index, uint samples) {
-  uint half_stratum = 0x800000u / max(samples, 1u);
-  uint x = ((bitfieldReverse(index) >> 8) + half_stratum) & 0xFFFFFFu, y = ((sgb_sobol_dimension1(index) >> 8) + half_stratum) & 0xFFFFFFu;
+  uint x = sgb_centred_coordinate(bitfieldReverse(index) >> 8, samples);
+  uint y = sgb_centred_coordinate(sgb_sobol_dimension1(index) >> 8, samples);
   return vec2(float(x), float(y)) * (1.0 / 16777216.0);
 }
 

@@ -123,6 +123,55 @@ TEST(RenderTool, NoAovsWritesRadianceOnly) {
   EXPECT_EQ(exr.channel_names, (std::vector<std::string>{"R", "G", "B", "A"}));
 }
 
+// Antialiasing and progressive stills from the command line (issue 24): the aaSamples layer and
+// the header by default (adaptive); --aa off leaves both out; --accumulate adds the variance and
+// the frame count and is deterministic; --no-background makes the sky black with alpha 0.
+TEST(RenderTool, AntialiasingAccumulationAndNoBackground) {
+  const std::string dir = out_dir() + "/antialiasing";
+  fs::create_directories(dir);
+  const std::string base = kRender + " --scene " + SGB_SCENES_DIR + "/paper.json --mode gbuffer --width 32 --height 24";
+  const auto header = [](const ExrContents& exr, const std::string& name) {
+    for (const ImageAttribute& a : exr.metadata)
+      if (a.name == name) return a.type == ImageAttribute::Type::String ? a.s : std::to_string(a.i);
+    return std::string("(missing)");
+  };
+  const auto has = [](const ExrContents& exr, const char* name) {
+    return std::find(exr.channel_names.begin(), exr.channel_names.end(), name) != exr.channel_names.end();
+  };
+  ToolRun r = run(base + " --out " + dir + "/adaptive.exr");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  ExrContents exr = read_exr(dir + "/adaptive.exr");
+  EXPECT_TRUE(has(exr, "aaSamples"));
+  EXPECT_EQ(header(exr, "sgbounce:aa"), "adaptive");
+  EXPECT_EQ(header(exr, "sgbounce:pixelSamples"), "4");
+  EXPECT_EQ(header(exr, "sgbounce:pixelFilter"), "box");
+  r = run(base + " --aa off --out " + dir + "/off.exr");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  exr = read_exr(dir + "/off.exr");
+  EXPECT_FALSE(has(exr, "aaSamples"));
+  EXPECT_EQ(header(exr, "sgbounce:pixelFilter"), "pixel-centre");
+
+  for (const char* name : {"a", "b"}) {
+    r = run(base + " --accumulate 3 --out " + dir + "/acc_" + name + ".exr");
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+  }
+  const ExrContents a = read_exr(dir + "/acc_a.exr"), b = read_exr(dir + "/acc_b.exr");
+  EXPECT_TRUE(has(a, "variance.R") && has(a, "variance.B"));
+  EXPECT_EQ(header(a, "sgbounce:accumulatedFrames"), "3");
+  EXPECT_EQ(a.image.texels, b.image.texels) << "the same settings give the same accumulation";
+  EXPECT_EQ(run(base + " --accumulate 2 --frames 1-2 --out " + dir + "/seq_####.exr").exit_code, 2);
+  EXPECT_EQ(run(base + " --aa sometimes --out " + dir + "/never.exr").exit_code, 2);
+  EXPECT_EQ(run(base + " --pixel-samples 0 --out " + dir + "/never.exr").exit_code, 2);
+  EXPECT_FALSE(fs::exists(dir + "/never.exr"));
+
+  r = run(base + " --no-background --out " + dir + "/nobg.exr");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  exr = read_exr(dir + "/nobg.exr");
+  // The sky at the top: black, alpha 0; the floor below the centre: covered.
+  for (uint32_t c = 0; c < 4; ++c) EXPECT_EQ(exr.image.at(16, 0, c), 0.0f) << c;
+  EXPECT_EQ(exr.image.at(16, 20, 3), 1.0f);
+}
+
 TEST(RenderTool, BadGltfInManifestIsNamedAndLeavesNoOutput) {
   const std::string dir = out_dir() + "/bad_gltf";
   fs::create_directories(dir);
@@ -551,6 +600,35 @@ TEST(ReferenceTool, WritesAnExrWithEstimateVarianceCoverageAndHeader) {
   EXPECT_EQ(exr.image.at(12, 8, coverage), 1.0f);
   EXPECT_EQ(exr.image.at(0, 0, coverage), 0.0f);
   for (float v : rgb_of(exr)) EXPECT_GE(v, 0.0f);
+}
+
+// The box filter is the default; --pixel-centre is named in the header and in the cache key (a
+// pixel-centre render is never answered with a filtered one), and gives 0/1 coverage.
+TEST(ReferenceTool, PixelFilterIsInTheHeaderAndTheCacheKey) {
+  const std::string dir = reference_dir("filter");
+  const std::string cache = " --cache-dir " + dir + "/cache";
+  ToolRun box = run_reference("--spp 4 --mode direct" + cache + " --out " + dir + "/box.exr");
+  ASSERT_EQ(box.exit_code, 0) << box.output;
+  ToolRun centre = run_reference("--spp 4 --mode direct --pixel-centre" + cache + " --out " + dir + "/centre.exr");
+  ASSERT_EQ(centre.exit_code, 0) << centre.output;
+  EXPECT_FALSE(contains(centre.output, "from the cache")) << centre.output;
+  const ExrContents b = read_exr(dir + "/box.exr"), c = read_exr(dir + "/centre.exr");
+  ASSERT_NE(attribute(b, "sgbounce:reference:filter"), nullptr);
+  EXPECT_EQ(attribute(b, "sgbounce:reference:filter")->s, "box");
+  EXPECT_EQ(attribute(c, "sgbounce:reference:filter")->s, "pixel-centre");
+  EXPECT_FALSE(bit_identical(rgb_of(b), rgb_of(c)));
+  const uint32_t coverage = uint32_t(std::find(c.channel_names.begin(), c.channel_names.end(), "coverage") -
+                                     c.channel_names.begin());
+  bool fractional = false;
+  for (uint32_t y = 0; y < 16; ++y)
+    for (uint32_t x = 0; x < 24; ++x) {
+      const float v = c.image.at(x, y, coverage);
+      EXPECT_TRUE(v == 0.0f || v == 1.0f) << v;
+      const float w = b.image.at(x, y, coverage);
+      fractional = fractional || (w > 0.0f && w < 1.0f);
+    }
+  EXPECT_TRUE(fractional) << "the box filter's coverage is the share of a pixel's samples that hit";
+  EXPECT_EQ(run_reference("--spp 4 --pixel-centre --jitter --out " + dir + "/never.exr").exit_code, 2);
 }
 
 TEST(ReferenceTool, SameSeedIsBitIdenticalAndAnotherSeedDiffers) {
