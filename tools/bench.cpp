@@ -15,6 +15,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <ctime>
 #include <filesystem>
 #include <fstream>
@@ -219,6 +221,83 @@ const std::map<std::string, std::string>& factor_colors() {
   return c;
 }
 
+
+// A peer renderer's time-vs-error curve (bench --peer: tools/scripts/bench_mitsuba.py's CSV), one
+// per value of its `renderer` column, sorted by spp. Its "# size WxH, mode M" line must match the
+// bench's image; its errors must be against a converged box-filtered truth of the same scene.
+struct PeerCurve {
+  std::string name;
+  std::vector<CurvePoint> points;  // time_ms: the median render time
+};
+
+std::vector<PeerCurve> read_peer_curves(const std::string& path, uint32_t width, uint32_t height) {
+  std::ifstream f(path);
+  if (!f) throw InputError(fmt::format("--peer {}: cannot open it (expected tools/scripts/bench_mitsuba.py's CSV)", path));
+  std::vector<PeerCurve> curves;
+  std::vector<std::string> columns;
+  std::string line;
+  bool sized = false;
+  for (int row = 1; std::getline(f, line); ++row) {
+    if (line.empty()) continue;
+    const auto fail = [&](const std::string& what) {
+      return InputError(fmt::format("--peer {}: line {}: {}", path, row, what));
+    };
+    if (line[0] == '#') {
+      uint32_t w = 0, h = 0;
+      char mode[32] = {};
+      if (std::sscanf(line.c_str(), "# size %ux%u, mode %31[a-z]", &w, &h, mode) == 3) {
+        if (w != width || h != height || std::string(mode) != "combined")
+          throw fail(fmt::format("the peer was measured at {}x{}, mode {}, the bench renders {}x{}, mode combined; "
+                                 "measure it at this size (bench_mitsuba.py --width {} --height {})",
+                                 w, h, mode, width, height, width, height));
+        sized = true;
+      }
+      continue;
+    }
+    std::vector<std::string> cells;
+    for (size_t a = 0;;) {
+      const size_t b = line.find(',', a);
+      cells.push_back(line.substr(a, b == std::string::npos ? std::string::npos : b - a));
+      if (b == std::string::npos) break;
+      a = b + 1;
+    }
+    if (columns.empty()) {
+      columns = cells;
+      for (const char* need : {"renderer", "spp", "time_s_median", "relmse_surfaces", "relmse_all"})
+        if (std::find(columns.begin(), columns.end(), need) == columns.end())
+          throw fail(fmt::format("the header has no column '{}' (expected renderer,spp,time_s_min,time_s_median,"
+                                 "relmse_all,relmse_surfaces)", need));
+      continue;
+    }
+    if (cells.size() != columns.size()) throw fail(fmt::format("{} cells where the header names {}", cells.size(), columns.size()));
+    const auto cell = [&](const char* name) {
+      return cells[size_t(std::find(columns.begin(), columns.end(), name) - columns.begin())];
+    };
+    const auto number = [&](const char* name) {
+      char* end = nullptr;
+      const std::string c = cell(name);
+      const double v = std::strtod(c.c_str(), &end);
+      if (c.empty() || *end != '\0' || !std::isfinite(v) || v <= 0.0) throw fail(fmt::format("{} '{}' is not a positive number", name, c));
+      return v;
+    };
+    CurvePoint p;
+    p.spp = uint32_t(number("spp"));
+    p.time_ms = number("time_s_median") * 1e3;
+    p.rel_mse = number("relmse_surfaces");
+    p.rel_mse_all = number("relmse_all");
+    const std::string name = cell("renderer");
+    auto it = std::find_if(curves.begin(), curves.end(), [&](const PeerCurve& c) { return c.name == name; });
+    if (it == curves.end()) it = curves.insert(curves.end(), PeerCurve{name, {}});
+    it->points.push_back(p);
+  }
+  if (!sized)
+    throw InputError(fmt::format("--peer {}: no '# size WxH, mode combined' line, so its image size is unknown; "
+                                 "measure it again with tools/scripts/bench_mitsuba.py", path));
+  if (curves.empty()) throw InputError(fmt::format("--peer {}: no curve points", path));
+  for (PeerCurve& c : curves)
+    std::sort(c.points.begin(), c.points.end(), [](const CurvePoint& a, const CurvePoint& b) { return a.spp < b.spp; });
+  return curves;
+}
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -229,6 +308,7 @@ int main(int argc, char** argv) {
   tools::DirectFlags base;  // the renderer's defaults; bench sets the swept fields
   uint32_t width = 256, height = 192, truth_spp = 2048, curve_spp = 256, frames = 5, warmup = 2;
   bool quick = false;
+  std::string peer_csv;
   CLI::Option* width_opt = app.add_option("--width,-W", width, "image width (--quick: 128)")
                                ->check(CLI::Range(1u, kMaxImageSide))
                                ->capture_default_str();
@@ -255,6 +335,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--env-cache", base.env_cache, "cache folder of environment SG fits")->capture_default_str();
   app.add_option("--cache-dir", cache_dir, "reference cache (default as for `reference`)");
+  app.add_option("--peer", peer_csv,
+                 "a peer renderer's time-vs-error CSV at the same size (tools/scripts/bench_mitsuba.py): its curves go "
+                 "in the plot and the equal-error speedups against them in bench.md");
   app.add_flag("--quick", quick, "128x96, truth 1024 spp, 3 frames, a smaller sweep that keeps every factor");
   tools::DeviceFlags device;
   tools::add_device_flags(app, device);
@@ -297,6 +380,8 @@ int main(int argc, char** argv) {
           fmt::format("{}: bench needs a scene with geometry (the indirect light is gathered on it)", scene));
     const SceneManifest& m = loaded.manifest;
     for (const Setting& s : settings) tools::check_direct(s.flags(base), loaded, scene);
+    const std::vector<PeerCurve> peers = peer_csv.empty() ? std::vector<PeerCurve>{}
+                                                          : read_peer_curves(peer_csv, width, height);
     fs::create_directories(out, ec);
     if (ec) throw InputError(fmt::format("--out {}: cannot create the folder: {}", out_dir, ec.message()));
 
@@ -534,6 +619,10 @@ int main(int argc, char** argv) {
     for (const CurvePoint& c : curve)
       csv += fmt::format("reference,reference,,,,,,,,,,{},{:.3f},{:.3f},{:.6e},{:.6e},{:.6e},{:.6e},0,,,,,\n", c.spp,
                          c.time_ms, c.time_ms, c.rel_mse, c.rel_mse_all, c.mean_rel, c.mean_rel_all);
+    for (const PeerCurve& pc : peers)
+      for (const CurvePoint& c : pc.points)
+        csv += fmt::format("peer,{},,,,,,,,,,{},{:.3f},{:.3f},{:.6e},{:.6e},,,0,,,,,\n", pc.name, c.spp, c.time_ms,
+                           c.time_ms, c.rel_mse, c.rel_mse_all);
     write_atomic(out / "bench.csv", csv);
 
     bench::Plot plot;
@@ -549,6 +638,13 @@ int main(int argc, char** argv) {
     for (const CurvePoint& c : curve)
       ref.points.push_back({c.time_ms, c.rel_mse, fmt::format("{}", c.spp), false, false});
     plot.series.push_back(ref);
+    const char* const peer_colors[] = {"#bcbd22", "#6b6b00", "#393b79", "#843c39"};
+    for (size_t i = 0; i < peers.size(); ++i) {
+      bench::Series ps{peers[i].name + " (peer; labels: spp)", peer_colors[i % 4], true, true, {}};
+      for (const CurvePoint& c : peers[i].points)
+        ps.points.push_back({c.time_ms, c.rel_mse, fmt::format("{}", c.spp), false, false});
+      plot.series.push_back(ps);
+    }
     // The default first: its large marker then lies under the small ones of the settings next to it.
     for (const char* factor : {"default", "N_s", "N_D", "R", "K", "interpolation", "fallback", "aa", "accumulate"}) {
       const bool is_default = factor == std::string("default");
@@ -610,6 +706,23 @@ int main(int argc, char** argv) {
       md += fmt::format("| {} | {} | {:.1f} / {:.1f} | {:.4g} | {:.4g} | {} | {} |\n", r.setting.describe(),
                         r.setting.value(), r.frame_median_ms, r.frame_min_ms, r.surfaces.total.rel_mse,
                         r.all.total.rel_mse, describe_equal_error(r.eq, curve), describe_speedup(r.eq));
+    }
+    for (const PeerCurve& pc : peers) {
+      md += fmt::format(
+          "\n## Against {} (peer, from {})\n\nIts median render time to reach our relMSE on surfaces (log-log "
+          "interpolation on its curve, {} to {} spp) / our median frame time.\n\n| setting | frame ms | relMSE surfaces | "
+          "{} at equal error | speedup |\n|---|---|---|---|---|\n",
+          pc.name, peer_csv, pc.points.front().spp, pc.points.back().spp, pc.name);
+      std::vector<size_t> rows = {0};
+      for (size_t i : front)
+        if (i != 0) rows.push_back(i);
+      for (size_t i : rows) {
+        const Result& r = results[i];
+        const EqualError eq = equal_error(pc.points, r.surfaces.total.rel_mse, r.frame_median_ms);
+        md += fmt::format("| {}{} | {:.1f} | {:.4g} | {} | {} |\n", i == 0 ? "default: " : "", r.setting.describe(),
+                          r.frame_median_ms, r.surfaces.total.rel_mse, describe_equal_error(eq, pc.points),
+                          describe_speedup(eq));
+      }
     }
     md += "\nBakes (R / N_D):";
     for (size_t i = 0; i < bake_log.size(); ++i) md += (i ? "; " : " ") + bake_log[i];

@@ -34,7 +34,10 @@
 #include <atomic>
 #include <chrono>
 #include <csignal>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <map>
 #include <nlohmann/json.hpp>
 
@@ -91,6 +94,79 @@ bool frame_is_complete(const std::string& path, uint32_t width, uint32_t height,
   return false;
 }
 
+// An accumulation's state beside its EXR (<out>.accum, render --resume): the double sums in frame
+// order, so that resuming gives the image one run would have. Layout (this machine's byte order):
+// "SGBACC01", u32 key length, the key (the settings the frames depend on), u32 width, height,
+// channels, frames, has_aa, f64 gpu_ms, then f64 sum, sum_sq [width * height * channels] and
+// aa_samples [width * height] when has_aa.
+constexpr char kStateMagic[8] = {'S', 'G', 'B', 'A', 'C', 'C', '0', '1'};
+
+void write_accumulation_state(const std::string& path, const std::string& key, const AccumulationState& st) {
+  std::string bytes(kStateMagic, sizeof kStateMagic);
+  const auto put = [&](const void* p, size_t n) { bytes.append(static_cast<const char*>(p), n); };
+  const auto u32 = [&](uint32_t v) { put(&v, 4); };
+  u32(uint32_t(key.size()));
+  put(key.data(), key.size());
+  u32(st.width), u32(st.height), u32(st.channels), u32(st.frames), u32(st.aa_samples.empty() ? 0u : 1u);
+  put(&st.gpu_ms, 8);
+  put(st.sum.data(), st.sum.size() * 8);
+  put(st.sum_sq.data(), st.sum_sq.size() * 8);
+  put(st.aa_samples.data(), st.aa_samples.size() * 8);
+  tools::write_file_atomically(path, bytes.data(), bytes.size(), "render: the accumulation state");
+}
+
+// The state in `path` when it exists and was made with `key`; nullopt (and `why`) otherwise.
+std::optional<AccumulationState> read_accumulation_state(const std::string& path, const std::string& key,
+                                                         std::string& why) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) {
+    why = "there is no state to resume";
+    return std::nullopt;
+  }
+  std::ifstream f(path, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  size_t at = 0;
+  const auto truncated = [&]() {
+    return InputError(fmt::format("{}: the accumulation state is truncated or damaged ({} bytes); delete it to start "
+                                  "again", path, bytes.size()));
+  };
+  const auto get = [&](void* p, size_t n) {
+    if (bytes.size() - at < n) throw truncated();
+    std::memcpy(p, bytes.data() + at, n);
+    at += n;
+  };
+  char magic[8];
+  get(magic, 8);
+  if (std::memcmp(magic, kStateMagic, 8) != 0)
+    throw InputError(fmt::format("{}: not an accumulation state written by render --resume; delete or move it", path));
+  uint32_t key_size = 0;
+  get(&key_size, 4);
+  if (key_size > bytes.size()) throw truncated();
+  std::string stored(key_size, '\0');
+  get(stored.data(), key_size);
+  if (stored != key) {
+    why = "it was made with other settings";
+    return std::nullopt;
+  }
+  AccumulationState st;
+  uint32_t has_aa = 0;
+  get(&st.width, 4), get(&st.height, 4), get(&st.channels, 4), get(&st.frames, 4), get(&has_aa, 4);
+  get(&st.gpu_ms, 8);
+  const size_t texels = size_t(st.width) * st.height * st.channels;
+  if (st.frames == 0 || texels == 0 || texels > bytes.size()) throw truncated();
+  st.sum.resize(texels), st.sum_sq.resize(texels);
+  get(st.sum.data(), texels * 8);
+  get(st.sum_sq.data(), texels * 8);
+  if (has_aa) {
+    st.aa_samples.resize(size_t(st.width) * st.height);
+    get(st.aa_samples.data(), st.aa_samples.size() * 8);
+  }
+  if (at != bytes.size())
+    throw InputError(fmt::format("{}: the accumulation state has {} bytes after its end; delete it to start again", path,
+                                 bytes.size() - at));
+  return st;
+}
+
 std::string seconds(double s) { return s < 100.0 ? fmt::format("{:.1f} s", s) : tools::format_duration(s); }
 
 }  // namespace
@@ -113,6 +189,7 @@ int main(int argc, char** argv) {
   bool no_aovs = false;
   uint32_t accumulate = 0;
   double time_budget = 0.0;
+  bool resume = false;
   tools::DeviceFlags device;
   tools::DirectFlags direct_flags;
   app.add_option("--scene,-s,scene", scene, "scene manifest (.json) or environment map (.hdr, .exr)")->capture_default_str();
@@ -151,6 +228,10 @@ int main(int argc, char** argv) {
                  "progressive still: keep accumulating frames while the next one fits in this many seconds of GPU time "
                  "(the passes' timestamps; pipeline compiles and the bake are not counted; with --accumulate N: at most N)")
       ->check(CLI::Range(0.001, 1e7));
+  app.add_flag("--resume", resume,
+               "progressive still: go on from the accumulation state beside the EXR (<out>.accum, written by every "
+               "--resume run; made with the same settings) up to --accumulate N frames in all; the image equals one run "
+               "of N frames bit for bit. Ctrl-C ends an accumulation after the current frame and writes both");
   app.add_flag("--no-aovs", no_aovs, "write only the radiance (R, G, B, A), not the G-buffer layers");
   app.add_flag("--half", half, "store half floats instead of float32 (values above 65504 become Inf)");
   app.add_option("--dump-graph", dump_graph, "write the compiled render graph to this file (Graphviz when it ends in .dot, text otherwise)");
@@ -165,6 +246,8 @@ int main(int argc, char** argv) {
     const bool accumulating = accumulate > 0 || time_budget > 0.0;
     if (accumulating && sequence_mode)
       throw InputError("--accumulate and --time-budget make progressive stills; they do not apply to --frames sequences");
+    if (resume && !accumulating)
+      throw InputError("--resume goes on with a progressive still: give --accumulate N (the frames in all) or --time-budget S");
     // Parsed before the scene loads: a typo in the range should not wait for a glTF file.
     const FrameRange range = sequence_mode ? parse_frame_range(frames_text) : FrameRange{};
     if (camera_motion == "auto") overrides.camera = SceneManifest::Animation::Camera::Auto;
@@ -286,7 +369,29 @@ int main(int argc, char** argv) {
       const bool first = job_index == 0;
       settings.dump_graph = first && !dump_graph.empty();
       std::optional<AccumulatedFrame> accumulated;
-      if (accumulating) accumulated = render_accumulated(renderer, settings, accumulate, time_budget);
+      if (accumulating) {
+        const std::string state_path = job.path + ".accum";
+        const std::string key = fmt::format("{} | version {} | scene {} | environment {} | mode {} | lobes {} | bake {}",
+                                            accumulation_key(settings), SGB_VERSION, m.source, m.environment_path,
+                                            direct ? direct_flags.mode : "gbuffer", direct ? lobes : 0u, bake_path);
+        std::optional<AccumulationState> resumed;
+        if (resume) {
+          std::string why;
+          resumed = read_accumulation_state(state_path, key, why);
+          if (resumed)
+            fmt::print("render: resuming the accumulation in {} ({} frame(s) so far)\n", state_path, resumed->frames);
+          else
+            fmt::print("render: {}: {}; accumulating from frame 0\n", state_path, why);
+        }
+        std::signal(SIGINT, on_interrupt);
+        std::signal(SIGTERM, on_interrupt);
+        accumulated = render_accumulated(renderer, settings, accumulate, time_budget, resumed ? &*resumed : nullptr,
+                                         [] { return g_interrupts.load() > 0; });
+        if (resume) write_accumulation_state(state_path, key, accumulated->state);
+        if (g_interrupts.load() > 0)
+          fmt::print("render: interrupted after {} frame(s) in all; the image holds them{}\n", accumulated->frames,
+                     resume ? " and --resume goes on from them" : "");
+      }
       FrameResult frame = accumulated ? std::move(accumulated->first) : renderer.render(settings);
       if (accumulated) {
         frame.radiance = std::move(accumulated->radiance);
@@ -346,6 +451,7 @@ int main(int argc, char** argv) {
       meta.push_back(ImageAttribute::string("sgbounce:pixelFilter", aa_on || accumulating ? "box" : "pixel-centre"));
       if (accumulated) {
         meta.push_back(ImageAttribute::integer("sgbounce:accumulatedFrames", int(accumulated->frames)));
+        meta.push_back(ImageAttribute::integer("sgbounce:accumulatedFramesThisRun", int(accumulated->rendered)));
         meta.push_back(ImageAttribute::real("sgbounce:accumulateSeconds", accumulated->seconds));
         meta.push_back(ImageAttribute::real("sgbounce:accumulateGpuMs", accumulated->gpu_ms));
       }

@@ -690,62 +690,99 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
 }
 
 AccumulatedFrame render_accumulated(FrameRenderer& renderer, const FrameSettings& settings, uint32_t frames,
-                                    double time_budget_s) {
+                                    double time_budget_s, const AccumulationState* resume,
+                                    const std::function<bool()>& stop) {
   if (frames == 0 && !(time_budget_s > 0.0))
     throw InputError("accumulation: neither a frame count nor a time budget; give --accumulate N or --time-budget S");
   AccumulatedFrame out;
-  std::vector<double> sum, sum_sq;
+  AccumulationState& st = out.state;
+  const size_t texels = size_t(settings.width) * settings.height * 4;
+  if (resume && resume->frames > 0) {
+    if (resume->width != settings.width || resume->height != settings.height || resume->channels != 4 ||
+        resume->sum.size() != texels || resume->sum_sq.size() != texels)
+      throw InputError(fmt::format("accumulation: the state to resume is {}x{}x{} but the frame is {}x{}x4; resume "
+                                   "with the settings that made it, or start again",
+                                   resume->width, resume->height, resume->channels, settings.width, settings.height));
+    if (frames > 0 && resume->frames >= frames)
+      throw InputError(fmt::format("accumulation: the state to resume already holds {} frame(s) and {} were asked for; "
+                                   "ask for more frames (--accumulate N with N > {})",
+                                   resume->frames, frames, resume->frames));
+    st = *resume;
+  } else {
+    st = AccumulationState{settings.width, settings.height, 4, 0, 0.0, std::vector<double>(texels, 0.0),
+                           std::vector<double>(texels, 0.0), {}};
+  }
   const auto start = std::chrono::steady_clock::now();
-  double fastest_ms = 1e300;
-  for (uint32_t f = 0; frames == 0 || f < frames; ++f) {
+  double fastest_ms = 1e300, run_gpu_ms = 0.0;
+  for (uint32_t f = st.frames; frames == 0 || f < frames; ++f) {
     // Stop before a frame that would overrun the budget at the fastest frame so far (the first
     // one also runs the once-per-lighting passes).
-    if (f > 0 && time_budget_s > 0.0 && (out.gpu_ms + fastest_ms) * 1e-3 > time_budget_s) break;
+    if (out.rendered > 0 && time_budget_s > 0.0 && (run_gpu_ms + fastest_ms) * 1e-3 > time_budget_s) break;
+    if (out.rendered > 0 && stop && stop()) break;
     FrameSettings s = settings;
     s.aa_frame = settings.aa_frame + f;
     s.seed = settings.seed + f;
     s.jitter = true;
     s.read_radiance = true;
-    if (f > 0) {
+    if (out.rendered > 0) {
       s.read_aovs = s.read_direct_aovs = s.read_indirect_aovs = s.read_preview = s.dump_graph = false;
     }
     FrameResult r = renderer.render(s);
     const ImageF& img = *r.radiance;
-    if (f == 0) {
-      sum.assign(img.texels.size(), 0.0);
-      sum_sq.assign(img.texels.size(), 0.0);
-    }
-    for (size_t i = 0; i < img.texels.size(); ++i) {
+    if (img.texels.size() != texels) throw Error("internal: an accumulated frame is not width x height x 4");
+    for (size_t i = 0; i < texels; ++i) {
       const double v = img.texels[i];
-      sum[i] += v;
-      sum_sq[i] += v * v;
+      st.sum[i] += v;
+      st.sum_sq[i] += v * v;
     }
     if (r.aa_samples) {
-      if (!out.aa_samples) out.aa_samples = ImageF(img.width, img.height, 1);
-      for (size_t i = 0; i < r.aa_samples->texels.size(); ++i) out.aa_samples->texels[i] += r.aa_samples->texels[i];
+      if (st.aa_samples.empty()) st.aa_samples.assign(size_t(img.width) * img.height, 0.0);
+      for (size_t i = 0; i < r.aa_samples->texels.size(); ++i) st.aa_samples[i] += r.aa_samples->texels[i];
     }
     double frame_ms = 0.0;
     for (const graph::PassTiming& t : r.report.passes) frame_ms += t.gpu_ms;
-    out.gpu_ms += frame_ms;
+    run_gpu_ms += frame_ms;
+    st.gpu_ms += frame_ms;
     fastest_ms = std::min(fastest_ms, frame_ms);
-    if (f == 0) out.first = std::move(r);
-    ++out.frames;
+    if (out.rendered == 0) out.first = std::move(r);
+    ++out.rendered;
+    ++st.frames;
   }
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  const ImageF& shape = *out.first.radiance;
-  const double n = double(out.frames);
-  out.radiance = ImageF(shape.width, shape.height, shape.channels);
-  out.variance = ImageF(shape.width, shape.height, 3);
-  for (size_t p = 0; p < size_t(shape.width) * shape.height; ++p)
-    for (uint32_t c = 0; c < shape.channels; ++c) {
-      const size_t i = p * shape.channels + c;
-      const double mean = sum[i] / n;
+  out.frames = st.frames;
+  out.gpu_ms = st.gpu_ms;
+  const double n = double(st.frames);
+  out.radiance = ImageF(settings.width, settings.height, 4);
+  out.variance = ImageF(settings.width, settings.height, 3);
+  for (size_t p = 0; p < size_t(settings.width) * settings.height; ++p)
+    for (uint32_t c = 0; c < 4; ++c) {
+      const size_t i = p * 4 + c;
+      const double mean = st.sum[i] / n;
       out.radiance.texels[i] = float(mean);
       if (c < 3)
         out.variance.texels[p * 3 + c] =
-            out.frames > 1 ? float(std::max(0.0, (sum_sq[i] - n * mean * mean) / (n - 1.0)) / n) : 0.0f;
+            st.frames > 1 ? float(std::max(0.0, (st.sum_sq[i] - n * mean * mean) / (n - 1.0)) / n) : 0.0f;
     }
+  if (!st.aa_samples.empty()) {
+    out.aa_samples = ImageF(settings.width, settings.height, 1);
+    for (size_t i = 0; i < st.aa_samples.size(); ++i) out.aa_samples->texels[i] = float(st.aa_samples[i]);
+  }
   return out;
+}
+
+std::string accumulation_key(const FrameSettings& s) {
+  const auto v3 = [](const glm::vec3& v) { return fmt::format("{:a},{:a},{:a}", v.x, v.y, v.z); };
+  const auto opt = [](const std::optional<bool>& b) { return b ? (*b ? "1" : "0") : "-"; };
+  const std::string offset = s.base_offset ? fmt::format("{:a},{:a}", s.base_offset->x, s.base_offset->y) : "-";
+  return fmt::format(
+      "size {}x{} eye {} target {} up {} yfov {:a} env {:a} x{:a} shading {} cosine {} specular {} shadows {} "
+      "traced {:a} samples {} seed {} fallback {} trace_all {} exact {} specular_sampling {} uniform {} deferred {} "
+      "tiles {} aa {} S {} aa_frame {} aa_indirect {} thresholds {:a},{:a},{:a} background {} offset {}",
+      s.width, s.height, v3(s.camera.eye), v3(s.camera.target), v3(s.camera.up), s.camera.yfov_deg,
+      s.env_rotation_deg, s.env_intensity, int(s.shading), uint32_t(s.cosine), opt(s.specular), s.shadows,
+      s.traced_shadow_sharpness, s.samples, s.seed, s.fallback, s.trace_all, s.exact_interpolation,
+      s.specular_sampling, s.uniform_hemisphere, s.deferred_fallback, s.screen_tiles, int(s.aa), s.pixel_samples,
+      s.aa_frame, s.aa_indirect_samples, s.aa_normal_cos, s.aa_plane_distance, s.aa_contrast, s.background, offset);
 }
 
 }  // namespace sgb

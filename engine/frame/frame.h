@@ -5,6 +5,7 @@
 // of what the caller asked for (radiance, the G-buffer as AOVs). Later issues add SG direct,
 // indirect gather and composite passes; outputs that are not requested are culled by the graph.
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <span>
@@ -141,21 +142,40 @@ class FrameRenderer;
 // Progressive stills (render --accumulate): frames 0 .. N-1 of an accumulation, frame f with
 // aa_frame = settings.aa_frame + f (new sub-pixel positions; the base sample jittered even with
 // antialiasing off) and a new indirect sample sequence (seed + f), averaged in double precision in
-// frame order, so the same settings give the same image bit for bit.
+// frame order, so the same settings give the same image bit for bit, however the frames are split
+// between runs (AccumulationState).
+//
+// What an accumulation has summed so far (double sums in frame order): render_accumulated goes on
+// from it with frame `frames`, so N frames in one run and k frames, then N - k resumed, give the
+// same radiance, variance and sub-sample counts.
+struct AccumulationState {
+  uint32_t width = 0, height = 0, channels = 0;
+  uint32_t frames = 0;
+  double gpu_ms = 0.0;                // the GPU time of all its frames
+  std::vector<double> sum, sum_sq;    // per texel (width * height * channels)
+  std::vector<double> aa_samples;     // per pixel; empty without read_aa_samples
+};
 struct AccumulatedFrame {
-  FrameResult first;         // frame 0's result (its AOVs, report, preview)
+  FrameResult first;         // this run's first frame's result (its AOVs, report, preview)
   ImageF radiance;           // RGBA: the mean over the frames
   ImageF variance;           // RGB: the variance of that mean (sample variance / N; 0 for one frame)
   std::optional<ImageF> aa_samples;  // the sub-samples each pixel got over all frames (read_aa_samples)
-  uint32_t frames = 0;
-  double seconds = 0.0;      // wall time of the frames' renders
-  double gpu_ms = 0.0;       // their passes' GPU time
+  uint32_t frames = 0;       // all frames, resumed ones included
+  uint32_t rendered = 0;     // the frames this run rendered
+  double seconds = 0.0;      // wall time of this run's renders
+  double gpu_ms = 0.0;       // the passes' GPU time of all frames (resumed ones included)
+  AccumulationState state;   // to resume from
 };
-// Renders `frames` frames (>= 1), or while the frames' GPU time (their passes' timestamps: what a
-// frame costs once the pipelines are compiled) stays under `time_budget_s` (> 0; at least one
-// frame, at most `frames` when that is > 0 too).
+// Renders frames until there are `frames` (> 0) in all, or while this run's frames' GPU time (their
+// passes' timestamps: what a frame costs once the pipelines are compiled) stays under
+// `time_budget_s` (> 0; at least one frame, at most up to `frames` when that is > 0 too). `resume`:
+// the state of an earlier run with the same settings to go on from (its size must match; at least
+// one more frame is rendered). `stop`: asked after each frame; true ends the accumulation there.
 AccumulatedFrame render_accumulated(FrameRenderer& renderer, const FrameSettings& settings, uint32_t frames,
-                                    double time_budget_s = 0.0);
+                                    double time_budget_s = 0.0, const AccumulationState* resume = nullptr,
+                                    const std::function<bool()>& stop = {});
+// The settings an accumulation's frames depend on, as text: a resumed accumulation must match it.
+std::string accumulation_key(const FrameSettings& settings);
 
 class FrameRenderer {
  public:

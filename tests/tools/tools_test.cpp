@@ -172,6 +172,50 @@ TEST(RenderTool, AntialiasingAccumulationAndNoBackground) {
   EXPECT_EQ(exr.image.at(16, 20, 3), 1.0f);
 }
 
+// Determinism for any split (issue 24): 4 frames in one run equal 1 frame, then 3 more resumed
+// from the state beside the EXR, bit for bit (radiance, variance, sub-sample counts); other
+// settings do not resume that state, a damaged state is an error that writes nothing.
+TEST(RenderTool, ResumedAccumulationEqualsOneRun) {
+  const std::string dir = out_dir() + "/resume";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string base = kRender + " --scene " + SGB_SCENES_DIR +
+                           "/paper.json --mode direct --bake off --lobes 8 --width 32 --height 24 --no-aovs";
+  ToolRun r = run(base + " --accumulate 4 --out " + dir + "/once.exr");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string split = dir + "/split.exr";
+  r = run(base + " --accumulate 1 --resume --out " + split);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("accumulating from frame 0"), std::string::npos) << r.output;
+  ASSERT_TRUE(fs::exists(split + ".accum"));
+  EXPECT_NE(read_exr(split).image.texels, read_exr(dir + "/once.exr").image.texels) << "1 frame is not 4";
+  r = run(base + " --accumulate 4 --resume --out " + split);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("1 frame(s) so far"), std::string::npos) << r.output;
+  const ExrContents once = read_exr(dir + "/once.exr"), resumed = read_exr(split);
+  ASSERT_EQ(once.image.texels.size(), resumed.image.texels.size());
+  EXPECT_EQ(once.image.texels, resumed.image.texels) << "4 frames in one run and 1 + 3 resumed";
+  double energy = 0.0;
+  for (float v : once.image.texels) energy += v;
+  EXPECT_GT(energy, 0.0) << "the direct light is shaded (a black image would compare equal trivially)";
+  // Already 4 frames: asking for 4 again is an error and leaves the image as it was.
+  r = run(base + " --accumulate 4 --resume --out " + split);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_EQ(read_exr(split).image.texels, once.image.texels);
+  // Another seed is other settings: it starts again.
+  r = run(base + " --seed 9 --accumulate 2 --resume --out " + split);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("made with other settings"), std::string::npos) << r.output;
+  // A damaged state: a clear error, nothing written.
+  fs::resize_file(split + ".accum", 40);
+  fs::remove(split);
+  r = run(base + " --seed 9 --accumulate 3 --resume --out " + split);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("truncated"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(split));
+  EXPECT_EQ(run(base + " --resume --out " + split).exit_code, 2) << "--resume without --accumulate";
+}
+
 TEST(RenderTool, BadGltfInManifestIsNamedAndLeavesNoOutput) {
   const std::string dir = out_dir() + "/bad_gltf";
   fs::create_directories(dir);

@@ -923,6 +923,8 @@ def main():
 
     csv_path = os.path.join(args.out, "mitsuba.csv")
     with open(csv_path + ".tmp", "w") as f:
+        # The size and mode first: `bench --peer` checks them against its own.
+        f.write(f"# size {args.width}x{args.height}, mode {args.mode}, truth {args.truth}\n")
         f.write("renderer,spp,time_s_min,time_s_median,relmse_all,relmse_surfaces\n")
         for p in rows:
             f.write(f"{p['renderer']},{p['spp']},{p['time_s_min']:.6f},{p['time_s_median']:.6f},"
