@@ -140,7 +140,8 @@ struct DirectGolden {
 };
 
 DirectGolden render_direct(vk::Context& context, const std::string& manifest_name, uint32_t width, uint32_t height,
-                           float rotation_deg = 0.0f, Shading shading = Shading::Direct) {
+                           float rotation_deg = 0.0f, Shading shading = Shading::Direct,
+                           Antialiasing aa = Antialiasing::Off) {
   const SceneManifest m = load_scene(test::scene_file(manifest_name));
   const Scene scene = load_gltf(m.gltf_path);
   const EnvironmentMap env = load_environment_map(m.environment_path);
@@ -167,6 +168,8 @@ DirectGolden render_direct(vk::Context& context, const std::string& manifest_nam
   s.env_rotation_deg = m.env_rotation_deg + rotation_deg;
   s.env_intensity = m.env_intensity;
   s.shading = shading;
+  s.aa = aa;
+  s.pixel_samples = 4;
   s.read_aovs = true;
   // Surfaces only (the background has its own golden above): so that a change of the lobes
   // cannot hide behind the background's.
@@ -231,6 +234,22 @@ TEST_F(GoldenTest, CombinedPaperScene) {
   GoldenResult paper = compare_with_golden(d.unshadowed, golden_path("combined_paper"), SGB_TEST_OUTPUT_DIR,
                                            "CombinedPaperScenePaperMode", kDirectThresholds);
   EXPECT_FALSE(paper.passed) << "the paper mode passed the fallback's golden: " << paper.message;
+}
+
+// Antialiased (issue 24): the frame `render` makes by default, adaptive S 4 (sub-samples where
+// aa-classify finds edges, a box filter), direct + indirect as above. The same frame without
+// antialiasing (the golden above) must fail it: the edges and shadow boundaries differ by far
+// more than the threshold.
+TEST_F(GoldenTest, CombinedPaperSceneAntialiased) {
+  const DirectGolden d = render_direct(*context, "paper.json", 128, 96, 0.0f, Shading::Combined, Antialiasing::Adaptive);
+  GoldenResult g = compare_with_golden(d.image, golden_path("combined_paper_aa"), SGB_TEST_OUTPUT_DIR,
+                                       "CombinedPaperSceneAntialiased", kDirectThresholds);
+  EXPECT_TRUE(g.passed) << g.message;
+  if (std::getenv("SGB_UPDATE_GOLDENS")) return;
+  const DirectGolden off = render_direct(*context, "paper.json", 128, 96, 0.0f, Shading::Combined);
+  GoldenResult aliased = compare_with_golden(off.image, golden_path("combined_paper_aa"), SGB_TEST_OUTPUT_DIR,
+                                             "CombinedPaperSceneNotAntialiased", kDirectThresholds);
+  EXPECT_FALSE(aliased.passed) << "the frame without antialiasing passed the antialiased golden: " << aliased.message;
 }
 
 // The bunny on a green floor (scenes/bunny_floor.json, made by tools/scripts/make_bunny_floor.py),
