@@ -40,6 +40,7 @@ add_library(sgb_engine STATIC
   passes/indirect_pass.cpp
   passes/screen_tiles.cpp
   passes/antialias_pass.cpp
+  passes/denoise_pass.cpp
   scene/manifest.cpp
   scene/camera.cpp
   scene/camera_animation.cpp

@@ -28,5 +28,6 @@ sgb_add_shader_library(sgb_shaders
     sun_shadow.comp
     indirect_gather.comp
     indirect_fallback.comp
-    indirect_resolve.comp)
+    indirect_resolve.comp
+    indirect_denoise.comp)
 target_link_libraries(sgb_shaders PUBLIC glm::glm)

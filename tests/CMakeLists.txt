@@ -139,6 +139,8 @@ target_link_libraries(gpu_indirect_test PRIVATE sgb_bake)
 # Antialiasing (issue 24): the stack of sub-samples, adaptive against uniform, accumulation.
 sgb_add_test(gpu_antialias_test gpu gpu/antialias_test.cpp)
 target_link_libraries(gpu_antialias_test PRIVATE sgb_bake)
+sgb_add_test(gpu_denoise_test gpu gpu/denoise_test.cpp)
+target_link_libraries(gpu_denoise_test PRIVATE sgb_bake)
 
 # The time-vs-error benchmark's Pareto front and SVG plot (tools/bench_plot.h, header-only).
 sgb_add_test(bench_plot_test unit unit/bench_plot_test.cpp)

@@ -99,11 +99,17 @@ struct Setting {
   std::string aa = tools::DirectFlags{}.aa;
   uint32_t pixel_samples = tools::DirectFlags{}.pixel_samples;
   uint32_t accumulate = 1;  // frames averaged (render --accumulate)
+  std::string denoise = tools::DirectFlags{}.denoise;  // on | off
+  uint32_t denoise_iterations = tools::DirectFlags{}.denoise_iterations;
+  std::string denoise_weights = tools::DirectFlags{}.denoise_weights;
 
   std::string aa_text() const { return aa == "off" ? "aa off" : fmt::format("aa {} S {}", aa, pixel_samples); }
+  std::string denoise_text() const {
+    return denoise == "off" ? "denoise off" : fmt::format("denoise {} x{}", denoise_weights, denoise_iterations);
+  }
   std::string describe() const {
-    return fmt::format("N_s {}, N_D {}, R {}, K {}, {}, fallback {}, {}{}", samples, terms, resolution, lobes,
-                       exact ? "exact" : "fast", fallback ? "on" : "off", aa_text(),
+    return fmt::format("N_s {}, N_D {}, R {}, K {}, {}, fallback {}, {}, {}{}", samples, terms, resolution, lobes,
+                       exact ? "exact" : "fast", fallback ? "on" : "off", aa_text(), denoise_text(),
                        accumulate > 1 ? fmt::format(", {} frames accumulated", accumulate) : "");
   }
   // The swept value, short (the plot's labels).
@@ -116,6 +122,8 @@ struct Setting {
     if (factor == "fallback") return fallback ? "fb on" : "fb off";
     if (factor == "aa") return aa == "off" ? "aa off" : fmt::format("{} {}", aa == "adaptive" ? "adapt" : "unif", pixel_samples);
     if (factor == "accumulate") return fmt::format("x{}", accumulate);
+    if (factor == "denoise")
+      return denoise == "off" ? "dn off" : fmt::format("dn {}{}", denoise_weights == "geometry" ? "g" : "", denoise_iterations);
     return "default";
   }
   tools::DirectFlags flags(const tools::DirectFlags& base) const {
@@ -129,6 +137,9 @@ struct Setting {
     f.fallback = fallback ? "on" : "off";
     f.aa = aa;
     f.pixel_samples = pixel_samples;
+    f.denoise = denoise;
+    f.denoise_iterations = denoise_iterations;
+    f.denoise_weights = denoise_weights;
     return f;
   }
 };
@@ -137,6 +148,7 @@ struct Sweep {
   std::vector<uint32_t> samples, terms, resolutions, lobes;
   std::vector<std::pair<std::string, uint32_t>> aa;  // (mode, S)
   std::vector<uint32_t> accumulate;                   // frames
+  std::vector<std::pair<std::string, uint32_t>> denoise;  // (weights, iterations); ("off", 0): off
 };
 
 // The default first, then each factor's values other than the default's (the default's point is
@@ -168,6 +180,18 @@ std::vector<Setting> settings_of(const Sweep& sw) {
       });
   for (uint32_t v : sw.accumulate)
     if (v != def.accumulate) add("accumulate", [&](Setting& s) { s.accumulate = v; });
+  for (const auto& [weights, iterations] : sw.denoise) {
+    const bool on = weights != "off";
+    if (on == (def.denoise == "on") && (!on || (weights == def.denoise_weights && iterations == def.denoise_iterations)))
+      continue;
+    add("denoise", [&](Setting& s) {
+      s.denoise = on ? "on" : "off";
+      if (on) {
+        s.denoise_weights = weights;
+        s.denoise_iterations = iterations;
+      }
+    });
+  }
   return out;
 }
 
@@ -217,7 +241,7 @@ const std::map<std::string, std::string>& factor_colors() {
   static const std::map<std::string, std::string> c = {
       {"N_s", "#1f77b4"},           {"N_D", "#ff7f0e"},      {"R", "#2ca02c"},      {"K", "#d62728"},
       {"interpolation", "#9467bd"}, {"fallback", "#8c564b"}, {"aa", "#e377c2"},
-      {"accumulate", "#17becf"},    {"default", "#000000"}};
+      {"accumulate", "#17becf"},    {"denoise", "#ff9896"},  {"default", "#000000"}};
   return c;
 }
 
@@ -363,10 +387,12 @@ int main(int argc, char** argv) {
     // well under 10 minutes even from scratch.
     const std::vector<std::pair<std::string, uint32_t>> aa_sweep = {
         {"off", 1}, {"adaptive", 2}, {"adaptive", 4}, {"adaptive", 8}, {"adaptive", 16}, {"uniform", 4}, {"uniform", 16}};
+    const std::vector<std::pair<std::string, uint32_t>> denoise_sweep = {
+        {"off", 0}, {"geometry", 1}, {"geometry", 3}, {"luminance", 2}};
     const Sweep sweep =
-        quick ? Sweep{{2, 4, 8, 16, 32, 64}, {16, 48}, {32, 128}, {16, 32, 64}, aa_sweep, {4, 16}}
+        quick ? Sweep{{2, 4, 8, 16, 32, 64}, {16, 48}, {32, 128}, {16, 32, 64}, aa_sweep, {4, 16}, denoise_sweep}
               : Sweep{{1, 2, 4, 8, 16, 32, 64, 128}, {8, 16, 32, 48}, {32, 64, 128}, {8, 16, 32, 64, 128}, aa_sweep,
-                      {2, 4, 8, 16, 32}};
+                      {2, 4, 8, 16, 32}, denoise_sweep};
     const std::vector<Setting> settings = settings_of(sweep);
 
     // Bad input before any work: the output folder, the scene, every setting against the scene.
@@ -605,23 +631,24 @@ int main(int argc, char** argv) {
         "kind,factor,samples,bake_terms,bake_resolution,lobes,interpolation,fallback,aa,pixel_samples,accumulate,spp,"
         "frame_ms_median,frame_ms_min,"
         "relmse_surfaces,relmse_all,mean_rel_error_surfaces,mean_rel_error_all,pareto,reference_time_at_equal_error_ms,"
-        "equal_error_bound,speedup_at_equal_error,bake_from_cache,bake_ms\n";
+        "equal_error_bound,speedup_at_equal_error,bake_from_cache,bake_ms,denoise\n";
     for (const Result& r : results) {
       const Setting& s = r.setting;
-      csv += fmt::format("ours,{},{},{},{},{},{},{},{},{},{},,{:.3f},{:.3f},{:.6e},{:.6e},{:.6e},{:.6e},{},{},{},{},{},{}\n",
+      csv += fmt::format("ours,{},{},{},{},{},{},{},{},{},{},,{:.3f},{:.3f},{:.6e},{:.6e},{:.6e},{:.6e},{},{},{},{},{},{},{}\n",
                          s.factor, s.samples, s.terms, s.resolution, s.lobes, s.exact ? "exact" : "fast",
                          s.fallback ? "on" : "off", s.aa, s.pixel_samples, s.accumulate, r.frame_median_ms, r.frame_min_ms, r.surfaces.total.rel_mse,
                          r.all.total.rel_mse, r.surfaces.total.mean_rel_error, r.all.total.mean_rel_error,
                          r.pareto ? 1 : 0, csv_number(r.eq.ref_ms, "{:.3f}"), r.eq.bound,
                          csv_number(r.eq.speedup, "{:.4g}"), r.bake_hit ? 1 : 0,
-                         r.bake_ms >= 0 ? fmt::format("{:.0f}", r.bake_ms) : "");
+                         r.bake_ms >= 0 ? fmt::format("{:.0f}", r.bake_ms) : "",
+                         s.denoise == "off" ? "off" : fmt::format("{} {}", s.denoise_weights, s.denoise_iterations));
     }
     for (const CurvePoint& c : curve)
-      csv += fmt::format("reference,reference,,,,,,,,,,{},{:.3f},{:.3f},{:.6e},{:.6e},{:.6e},{:.6e},0,,,,,\n", c.spp,
+      csv += fmt::format("reference,reference,,,,,,,,,,{},{:.3f},{:.3f},{:.6e},{:.6e},{:.6e},{:.6e},0,,,,,,\n", c.spp,
                          c.time_ms, c.time_ms, c.rel_mse, c.rel_mse_all, c.mean_rel, c.mean_rel_all);
     for (const PeerCurve& pc : peers)
       for (const CurvePoint& c : pc.points)
-        csv += fmt::format("peer,{},,,,,,,,,,{},{:.3f},{:.3f},{:.6e},{:.6e},,,0,,,,,\n", pc.name, c.spp, c.time_ms,
+        csv += fmt::format("peer,{},,,,,,,,,,{},{:.3f},{:.3f},{:.6e},{:.6e},,,0,,,,,,\n", pc.name, c.spp, c.time_ms,
                            c.time_ms, c.rel_mse, c.rel_mse_all);
     write_atomic(out / "bench.csv", csv);
 
@@ -646,13 +673,13 @@ int main(int argc, char** argv) {
       plot.series.push_back(ps);
     }
     // The default first: its large marker then lies under the small ones of the settings next to it.
-    for (const char* factor : {"default", "N_s", "N_D", "R", "K", "interpolation", "fallback", "aa", "accumulate"}) {
+    for (const char* factor : {"default", "N_s", "N_D", "R", "K", "interpolation", "fallback", "aa", "accumulate", "denoise"}) {
       const bool is_default = factor == std::string("default");
       // The default's settings go in the legend (three short lines): as a label they would cover the points around it.
       const Setting d;
-      bench::Series se{is_default ? fmt::format("default\nN_s {}, N_D {}, R {}, K {},\n{} interpolation, fallback {},\n{}",
+      bench::Series se{is_default ? fmt::format("default\nN_s {}, N_D {}, R {}, K {},\n{} interpolation, fallback {},\n{}, {}",
                                                 d.samples, d.terms, d.resolution, d.lobes, d.exact ? "exact" : "fast",
-                                                d.fallback ? "on" : "off", d.aa_text())
+                                                d.fallback ? "on" : "off", d.aa_text(), d.denoise_text())
                                   : std::string(factor),
                        factor_colors().at(factor),
                        false,

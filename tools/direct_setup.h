@@ -36,6 +36,9 @@ struct DirectFlags {
   uint32_t pixel_samples = 4;       // S: the most sub-samples a pixel gets
   uint32_t aa_indirect_samples = 0; // N_s of each sub-sample (0: the base sample's indirect light)
   bool no_background = false;
+  std::string denoise = "on";       // on | off: the indirect light's denoiser (FrameSettings::denoise_iterations)
+  uint32_t denoise_iterations = 2;  // its a-trous iterations when on
+  std::string denoise_weights = "geometry";  // geometry | luminance (FrameSettings::denoise_luminance)
   uint32_t seed = 1;                // the indirect samples' sequence
 };
 
@@ -103,6 +106,19 @@ inline void add_direct_flags(CLI::App& app, DirectFlags& f) {
       ->check(CLI::Range(0u, 4096u))
       ->capture_default_str();
   app.add_option("--seed", f.seed, "seed of the indirect samples (the same seed gives the same image)")->capture_default_str();
+  app.add_option("--denoise", f.denoise,
+                 "filter the gathered indirect light (a-trous, guided by the G-buffer's normals and positions and by its "
+                 "luminance's variance; demodulated by the base colour): on or off")
+      ->check(CLI::IsMember({"on", "off"}))
+      ->capture_default_str();
+  app.add_option("--denoise-iterations", f.denoise_iterations, "a-trous iterations of the denoiser (taps 1, 2, 4, ... pixels apart)")
+      ->check(CLI::Range(1u, 6u))
+      ->capture_default_str();
+  app.add_option("--denoise-weights", f.denoise_weights,
+                 "the denoiser's edge-stopping weights: geometry (normals, planes) or luminance (those and the variance-"
+                 "guided luminance)")
+      ->check(CLI::IsMember({"geometry", "luminance"}))
+      ->capture_default_str();
   app.add_flag("--no-background", f.no_background,
                "black where primary rays escape, alpha = the pixel's covered share (to compare with renderers that hide "
                "emitters)");
@@ -167,6 +183,8 @@ inline void apply_direct(const DirectSetup& d, const DirectFlags& f, FrameSettin
   s.aa = parse_antialiasing(f.aa);
   s.pixel_samples = f.pixel_samples;
   s.aa_indirect_samples = f.aa_indirect_samples;
+  s.denoise_iterations = f.denoise == "on" ? f.denoise_iterations : 0u;
+  s.denoise_luminance = f.denoise_weights == "luminance";
   s.seed = f.seed;
   s.background = !f.no_background;
   if (!d.direct) return;

@@ -26,6 +26,7 @@
 #include "shared/gbuffer.h"
 #include "passes/tonemap_pass.h"
 #include "passes/antialias_pass.h"
+#include "passes/denoise_pass.h"
 #include "core/pixel_samples.h"
 #include "shared/antialias.h"
 
@@ -470,15 +471,27 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
       ip.lobe_count = lobe_count_;
       ip.env_intensity = s.env_intensity;
       ip.pixel_offset = offset;
-      // Antialiasing that reuses the base sample's indirect light needs it on its own.
+      // Antialiasing that reuses the base sample's indirect light needs it on its own, as does the denoiser.
       if (antialias && s.aa_indirect_samples == 0) ip.write_indirect = true;
+      if (s.denoise_iterations > 0) ip.write_indirect = true;
       const passes::DistanceMapBuffers maps{map_rows_->import(g), map_coefficients_->import(g), map_rows_->texel_view(),
                                             map_coefficients_->texel_view(), map_resolution_, map_terms_, map_scale_, map_miss_below_};
       indirect_in = passes::IndirectInputs{scene, maps, primary.position, primary.normal, primary.geometric, primary.barycentrics,
                                            direct.lookup, direct.total, irradiance, lobes, table, table_texels, direct.spec_lobe,
                                            direct.spec_color, {}, {}};
       indirect_params = ip;
-      const passes::IndirectOutputs io = passes::add_indirect_gather_pass(g, *indirect_in, ip);
+      passes::IndirectOutputs io = passes::add_indirect_gather_pass(g, *indirect_in, ip);
+      if (s.denoise_iterations > 0) {
+        passes::DenoiseParams np;
+        np.width = s.width;
+        np.height = s.height;
+        np.iterations = s.denoise_iterations;
+        np.luminance = s.denoise_luminance;
+        const passes::DenoiseOutputs dn = passes::add_indirect_denoise_pass(
+            g, passes::DenoiseInputs{scene, io.indirect, primary.position, primary.normal, primary.geometric, direct.total}, np);
+        io.indirect = dn.indirect;
+        io.combined = dn.combined;
+      }
       radiance = s.shading == Shading::Combined ? io.combined : io.indirect;
       indirect_image = io.indirect;
     }
@@ -777,12 +790,13 @@ std::string accumulation_key(const FrameSettings& s) {
   return fmt::format(
       "size {}x{} eye {} target {} up {} yfov {:a} env {:a} x{:a} shading {} cosine {} specular {} shadows {} "
       "traced {:a} samples {} seed {} fallback {} trace_all {} exact {} specular_sampling {} uniform {} deferred {} "
-      "tiles {} aa {} S {} aa_frame {} aa_indirect {} thresholds {:a},{:a},{:a} background {} offset {}",
+      "tiles {} aa {} S {} aa_frame {} aa_indirect {} thresholds {:a},{:a},{:a} background {} offset {} denoise {} {}",
       s.width, s.height, v3(s.camera.eye), v3(s.camera.target), v3(s.camera.up), s.camera.yfov_deg,
       s.env_rotation_deg, s.env_intensity, int(s.shading), uint32_t(s.cosine), opt(s.specular), s.shadows,
       s.traced_shadow_sharpness, s.samples, s.seed, s.fallback, s.trace_all, s.exact_interpolation,
       s.specular_sampling, s.uniform_hemisphere, s.deferred_fallback, s.screen_tiles, int(s.aa), s.pixel_samples,
-      s.aa_frame, s.aa_indirect_samples, s.aa_normal_cos, s.aa_plane_distance, s.aa_contrast, s.background, offset);
+      s.aa_frame, s.aa_indirect_samples, s.aa_normal_cos, s.aa_plane_distance, s.aa_contrast, s.background, offset,
+      s.denoise_iterations, s.denoise_luminance);
 }
 
 }  // namespace sgb

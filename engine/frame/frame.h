@@ -102,6 +102,10 @@ struct FrameSettings {
   bool read_aa_samples = false;    // read each pixel's sub-sample count back (FrameResult::aa_samples)
   bool background = true;          // false: black where primary rays escape, alpha = the covered share
   std::optional<glm::vec2> base_offset;  // set: the base sample's offset from the centre (pixels), whatever aa says (checks)
+  // The indirect light's denoiser (passes/denoise_pass.h): a-trous iterations over the base
+  // sample's gathered indirect light (0: off); with the variance-guided luminance weight.
+  uint32_t denoise_iterations = 0;
+  bool denoise_luminance = true;
 };
 
 // The base sample's offset from the pixel centre (in pixels) for these settings.

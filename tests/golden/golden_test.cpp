@@ -141,7 +141,7 @@ struct DirectGolden {
 
 DirectGolden render_direct(vk::Context& context, const std::string& manifest_name, uint32_t width, uint32_t height,
                            float rotation_deg = 0.0f, Shading shading = Shading::Direct,
-                           Antialiasing aa = Antialiasing::Off) {
+                           Antialiasing aa = Antialiasing::Off, uint32_t denoise_iterations = 0) {
   const SceneManifest m = load_scene(test::scene_file(manifest_name));
   const Scene scene = load_gltf(m.gltf_path);
   const EnvironmentMap env = load_environment_map(m.environment_path);
@@ -170,6 +170,8 @@ DirectGolden render_direct(vk::Context& context, const std::string& manifest_nam
   s.shading = shading;
   s.aa = aa;
   s.pixel_samples = 4;
+  s.denoise_iterations = denoise_iterations;
+  s.denoise_luminance = false;
   s.read_aovs = true;
   // Surfaces only (the background has its own golden above): so that a change of the lobes
   // cannot hide behind the background's.
@@ -236,12 +238,14 @@ TEST_F(GoldenTest, CombinedPaperScene) {
   EXPECT_FALSE(paper.passed) << "the paper mode passed the fallback's golden: " << paper.message;
 }
 
-// Antialiased (issue 24): the frame `render` makes by default, adaptive S 4 (sub-samples where
-// aa-classify finds edges, a box filter), direct + indirect as above. The same frame without
-// antialiasing (the golden above) must fail it: the edges and shadow boundaries differ by far
-// more than the threshold.
+// Antialiased and denoised (issues 24 and 25): the frame `render` makes by default, adaptive S 4
+// (sub-samples where aa-classify finds edges, a box filter) and the indirect light filtered (2
+// a-trous iterations, geometry weights), direct + indirect as above. The same frame without
+// either (the golden above) must fail it: the edges, shadow boundaries and the indirect noise
+// differ by far more than the threshold.
 TEST_F(GoldenTest, CombinedPaperSceneAntialiased) {
-  const DirectGolden d = render_direct(*context, "paper.json", 128, 96, 0.0f, Shading::Combined, Antialiasing::Adaptive);
+  const DirectGolden d =
+      render_direct(*context, "paper.json", 128, 96, 0.0f, Shading::Combined, Antialiasing::Adaptive, 2);
   GoldenResult g = compare_with_golden(d.image, golden_path("combined_paper_aa"), SGB_TEST_OUTPUT_DIR,
                                        "CombinedPaperSceneAntialiased", kDirectThresholds);
   EXPECT_TRUE(g.passed) << g.message;
@@ -250,6 +254,10 @@ TEST_F(GoldenTest, CombinedPaperSceneAntialiased) {
   GoldenResult aliased = compare_with_golden(off.image, golden_path("combined_paper_aa"), SGB_TEST_OUTPUT_DIR,
                                              "CombinedPaperSceneNotAntialiased", kDirectThresholds);
   EXPECT_FALSE(aliased.passed) << "the frame without antialiasing passed the antialiased golden: " << aliased.message;
+  const DirectGolden noisy = render_direct(*context, "paper.json", 128, 96, 0.0f, Shading::Combined, Antialiasing::Adaptive);
+  GoldenResult unfiltered = compare_with_golden(noisy.image, golden_path("combined_paper_aa"), SGB_TEST_OUTPUT_DIR,
+                                                "CombinedPaperSceneNotDenoised", kDirectThresholds);
+  EXPECT_FALSE(unfiltered.passed) << "the frame without the denoiser passed the default's golden: " << unfiltered.message;
 }
 
 // The bunny on a green floor (scenes/bunny_floor.json, made by tools/scripts/make_bunny_floor.py),
