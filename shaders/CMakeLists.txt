@@ -9,6 +9,8 @@ sgb_add_shader_library(sgb_shaders
     gbuffer_aa.comp
     aa_classify.comp
     aa_accumulate.comp
+    aa_scan.comp
+    aa_scatter.comp
     tonemap_preview.comp
     bake_maps.comp
     bake_tile_masks.comp

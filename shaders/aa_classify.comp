@@ -15,9 +15,9 @@ layout(binding = SGB_AA_CLASSIFY_BINDING_NORMAL, rgba32f) uniform readonly image
 layout(binding = SGB_AA_CLASSIFY_BINDING_GEOMETRIC, rgba32f) uniform readonly image2D g_geometric;
 layout(binding = SGB_AA_CLASSIFY_BINDING_DIRECT, rgba32f) uniform readonly image2D direct;
 layout(binding = SGB_AA_CLASSIFY_BINDING_TILES, r32ui) uniform writeonly uimage2D out_tiles;
+layout(binding = SGB_AA_CLASSIFY_BINDING_PIXELS, r32ui) uniform writeonly uimage2D out_pixels;
 layout(push_constant, std430) uniform Params { AaClassifyParams params; };
 
-shared uint tile_needs;
 
 float luminance(vec3 c) { return dot(c, vec3(0.2126, 0.7152, 0.0722)); }
 
@@ -38,19 +38,28 @@ bool differs(ivec2 a, ivec2 b) {
   return material || crease || step;
 }
 
+shared uint tile_needs[SGB_AA_GROUP_X * SGB_AA_GROUP_Y];
+
 void main() {
   ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
-  bool first = gl_LocalInvocationIndex == 0u;
-  if (first) tile_needs = params.uniform_samples;
-  barrier();
-  if (params.uniform_samples == 0u && pixel.x < int(params.width) && pixel.y < int(params.height)) {
-    bool needs = false;
+  bool inside = pixel.x < int(params.width) && pixel.y < int(params.height);
+  bool needs = inside && params.uniform_samples != 0u;
+  if (inside && !needs) {
     if (pixel.x + 1 < int(params.width)) needs = needs || differs(pixel, pixel + ivec2(1, 0));
     if (pixel.y + 1 < int(params.height)) needs = needs || differs(pixel, pixel + ivec2(0, 1));
     if (pixel.x > 0) needs = needs || differs(pixel, pixel - ivec2(1, 0));
     if (pixel.y > 0) needs = needs || differs(pixel, pixel - ivec2(0, 1));
-    if (needs) atomicOr(tile_needs, 1u);
   }
+  needs = needs && params.samples > 1u;
+  uint self = gl_LocalInvocationIndex;
+  tile_needs[self] = needs ? 1u : 0u;
   barrier();
-  if (first) imageStore(out_tiles, ivec2(gl_WorkGroupID.xy), uvec4(tile_needs != 0u ? params.samples : 1u));
+  // The rank among the tile's listed pixels, in invocation order (deterministic).
+  uint rank = 0u, total = 0u;
+  for (uint i = 0u; i < uint(SGB_AA_GROUP_X * SGB_AA_GROUP_Y); ++i) {
+    rank += i < self ? tile_needs[i] : 0u;
+    total += tile_needs[i];
+  }
+  if (inside) imageStore(out_pixels, pixel, uvec4((needs ? params.samples : 1u) | (rank << 8)));
+  if (self == 0u) imageStore(out_tiles, ivec2(gl_WorkGroupID.xy), uvec4(total));
 }

@@ -137,7 +137,7 @@ float unit_float(uint h) { return float(h >> 8u) * (1.0 / 16777216.0); }
 
 // The pixel's state, set once in main; both stages of every sample read it.
 ivec2 pixel;
-uint pixel_id, tri;
+uint pixel_id, seed_id, tri;  // the pixel (the queue's), the id its sample sequence is seeded with
 vec3 x, n, ng, v;
 float n_dot_v;
 vec3 f0, diffuse_albedo;
@@ -202,7 +202,7 @@ GatherSample prepare_direction(uint k) {
   // sampling) instead; every sample is weighted by the mixture's pdf (one-sample balance
   // heuristic), so both halves stay unbiased.
   if (kGlossySampling && p_spec > 0.0) {
-    uint h = pcg_hash(pixel_id ^ pcg_hash(k * 0x9E3779B9u + params.seed));
+    uint h = pcg_hash(seed_id ^ pcg_hash(k * 0x9E3779B9u + params.seed));
     if (unit_float(pcg_hash(h ^ 0x68E31DA4u)) < p_spec) {
       s.l = sg_sample_vmf(warp.axis, warp.sharpness, vec2(unit_float(h), unit_float(pcg_hash(h))));
       local = to_local * s.l;
@@ -411,8 +411,12 @@ void shade() {
   cam_offset = vec2(params.camera.right.w, params.camera.up.w);
   inv_right2 = 1.0 / dot(cam_right, cam_right);
   inv_up2 = 1.0 / dot(cam_up, cam_up);
+  // In the antialiasing stack the slot's uncompacted position (shared/antialias.h), so that a
+  // pixel's sub-sample gathers the same samples whichever pixels are listed.
+  uint stack_id = floatBitsToUint(bary.w);
   pixel_id = uint(pixel.y) * params.width + uint(pixel.x);
-  uint ph = pcg_hash(pixel_id ^ pcg_hash(params.seed));
+  seed_id = stack_id != 0u ? stack_id - 1u : pixel_id;
+  uint ph = pcg_hash(seed_id ^ pcg_hash(params.seed));
   shift = vec2(unit_float(ph), unit_float(pcg_hash(ph)));
   vec3 sum = vec3(0.0);
   uint lost = 0u, fell_back = 0u, queued = 0u;

@@ -510,7 +510,7 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
     cp.normal_cos = s.aa_normal_cos;
     cp.plane_distance = s.aa_plane_distance;
     cp.contrast = s.aa_contrast;
-    const ImageHandle tiles = passes::add_aa_classify_pass(
+    const passes::AaPlan plan = passes::add_aa_classify_pass(
         g, {primary.position, primary.normal, primary.geometric, s.shading == Shading::None ? primary.radiance : direct.total}, cp);
     const uint32_t pitch = passes::aa_layer_pitch(s.height);
     // The stack's G-buffer takes at most half of what the G-buffer may (the passes after it
@@ -539,7 +539,7 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
       ap.samples = S;
       passes::GBufferOutputs stack = passes::add_gbuffer_aa_pass(
           g, {scene, texels, env_width_, env_height_},
-          {s.camera, s.width, s.height, s.env_rotation_deg, s.env_intensity, glm::vec2(0.0f), s.background}, tiles, ap,
+          {s.camera, s.width, s.height, s.env_rotation_deg, s.env_intensity, glm::vec2(0.0f), s.background}, plan.list, ap,
           context_.largest_device_local_heap_bytes());
       ImageHandle layer_radiance = stack.radiance, layer_direct, layer_indirect;
       if (s.shading != Shading::None) {
@@ -583,18 +583,18 @@ FrameResult FrameRenderer::render(const FrameSettings& s) {
       ImageHandle addend;
       if (reuse_indirect && last) addend = indirect_image;
       const passes::AaAccumulateOutputs acc = passes::add_aa_accumulate_pass(
-          g, sum, layer_radiance, tiles, s.width, s.height, first, layers, last,
+          g, sum, layer_radiance, plan, s.width, s.height, first, layers, last,
           batch == 0 ? std::string("aa-accumulate") : fmt::format("aa-accumulate{}", batch + 1), addend,
           s.shading == Shading::Indirect ? 0.0f : 1.0f);
       sum = acc.radiance;
       if (last) aa_count = acc.count;
       if (aa_layers) {
         const std::string n = batch == 0 ? std::string() : fmt::format("{}", batch + 1);
-        direct_sum = passes::add_aa_accumulate_pass(g, direct_sum, layer_direct, tiles, s.width, s.height, first, layers, last,
+        direct_sum = passes::add_aa_accumulate_pass(g, direct_sum, layer_direct, plan, s.width, s.height, first, layers, last,
                                                     "aa-accumulate-direct" + n)
                          .radiance;
         if (gather_layers)
-          indirect_sum = passes::add_aa_accumulate_pass(g, indirect_sum, layer_indirect, tiles, s.width, s.height, first,
+          indirect_sum = passes::add_aa_accumulate_pass(g, indirect_sum, layer_indirect, plan, s.width, s.height, first,
                                                         layers, last, "aa-accumulate-indirect" + n)
                              .radiance;
       }

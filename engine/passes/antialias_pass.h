@@ -29,8 +29,15 @@ struct AaClassifyParams {
   float contrast = 0.25f;
 };
 
-// The tiles' counts: R32UI, ceil(width / 8) x ceil(height / 8).
-graph::ImageHandle add_aa_classify_pass(graph::Graph& graph, const AaClassifyInputs& in, const AaClassifyParams& params);
+// Which pixels get S sub-samples, and where their sub-samples go in the stack (shared/antialias.h).
+struct AaPlan {
+  graph::ImageHandle pixels;   // R32UI width x height: count (bits 0-7) and rank in the tile (bits 8-15)
+  graph::ImageHandle offsets;  // R32UI tiles_x x (tiles_y + 1): the tiles' first list entries and the total
+  graph::ImageHandle list;     // R32UI width x aa_layer_pitch(height): the listed pixels, compacted
+};
+
+// aa-classify, aa-scan and aa-scatter.
+AaPlan add_aa_classify_pass(graph::Graph& graph, const AaClassifyInputs& in, const AaClassifyParams& params);
 
 struct AaAccumulateOutputs {
   graph::ImageHandle radiance;  // the sum so far, or (last) the mean: RGBA32F width x height
@@ -42,7 +49,7 @@ struct AaAccumulateOutputs {
 // `addend` (valid only with `last`): added to the mean with weight `mean_weight` on the mean
 // (the base sample's indirect light, reused: mean direct + it, or it alone).
 AaAccumulateOutputs add_aa_accumulate_pass(graph::Graph& graph, graph::ImageHandle sum, graph::ImageHandle layers,
-                                           graph::ImageHandle tiles, uint32_t width, uint32_t height, uint32_t first_layer,
+                                           const AaPlan& plan, uint32_t width, uint32_t height, uint32_t first_layer,
                                            uint32_t layer_count, bool last, const std::string& name,
                                            graph::ImageHandle addend = {}, float mean_weight = 1.0f);
 

@@ -8,6 +8,6 @@
 #include "shared/antialias.h"
 
 #define SGB_AA_TILE_SKIPPED(g_geometric, pixel) \
-  (floatBitsToUint(imageLoad(g_geometric, (pixel) & ~ivec2(7)).w) == SGB_AA_SKIPPED)
+  (floatBitsToUint(imageLoad(g_geometric, (pixel)).w) == SGB_AA_SKIPPED)
 
 #endif

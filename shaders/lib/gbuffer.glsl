@@ -26,15 +26,16 @@ layout(binding = SGB_GBUFFER_BINDING_GEOMETRIC, rgba32f) uniform writeonly image
 layout(binding = SGB_GBUFFER_BINDING_BARY, rgba32f) uniform writeonly image2D g_bary;
 layout(binding = SGB_GBUFFER_BINDING_RADIANCE, rgba32f) uniform writeonly image2D out_radiance;
 #ifdef SGB_GBUFFER_AA
-layout(binding = SGB_GBUFFER_BINDING_AA_TILES, r32ui) uniform readonly uimage2D aa_tiles;
+layout(binding = SGB_GBUFFER_BINDING_AA_TILES, r32ui) uniform readonly uimage2D aa_list;
 #endif
 layout(push_constant, std430) uniform Params { GBufferParams params; };
 
 #define SGB_BVH_GROUP_SIZE (SGB_GBUFFER_GROUP_X * SGB_GBUFFER_GROUP_Y)
 #include "lib/bvh.glsl"
 
-// `pixel` on the screen, its ray `d`; results stored at `at` (the stack's pixel for gbuffer-aa).
-void shade_pixel(uvec2 pixel, vec3 d, ivec2 at) {
+// `pixel` on the screen, its ray `d`; results stored at `at` (the stack's slot for gbuffer-aa);
+// `id`: g_bary.w's bits (gbuffer-aa: the slot's uncompacted position + 1, shared/antialias.h).
+void shade_pixel(uvec2 pixel, vec3 d, ivec2 at, uint id) {
   uint tri = SGB_BVH_INVALID;
   vec2 uv = vec2(0.0);
   if (params.triangle_count > 0u) {
@@ -54,7 +55,7 @@ void shade_pixel(uvec2 pixel, vec3 d, ivec2 at) {
     imageStore(g_position, at, vec4(0.0));
     imageStore(g_normal, at, vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID)));
     imageStore(g_geometric, at, vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_BVH_INVALID)));
-    imageStore(g_bary, at, vec4(0.0));
+    imageStore(g_bary, at, vec4(0.0, 0.0, 0.0, uintBitsToFloat(id)));
   } else {
     uvec4 st = scene_triangle(triangle_texels, tri);
     vec3 pa = scene_vertex_position(vertex_texels, st.x), pb = scene_vertex_position(vertex_texels, st.y),
@@ -77,7 +78,7 @@ void shade_pixel(uvec2 pixel, vec3 d, ivec2 at) {
     imageStore(g_position, at, vec4(p, dot(p - params.camera.eye.xyz, params.camera.forward.xyz)));
     imageStore(g_normal, at, vec4(ns, uintBitsToFloat(st.w)));
     imageStore(g_geometric, at, vec4(ng, uintBitsToFloat(tri)));
-    imageStore(g_bary, at, vec4(uv, back ? 1.0 : 0.0, 0.0));
+    imageStore(g_bary, at, vec4(uv, back ? 1.0 : 0.0, uintBitsToFloat(id)));
   }
 }
 
@@ -86,30 +87,32 @@ void main() {
   uvec2 pixel = gl_GlobalInvocationID.xy;
   if (pixel.x >= params.width || pixel.y >= params.height) return;
   // The same ray as env-background's, so a miss shows exactly the background.
-  shade_pixel(pixel, sgb_camera_direction(params.camera, pixel, params.width, params.height), ivec2(pixel));
+  shade_pixel(pixel, sgb_camera_direction(params.camera, pixel, params.width, params.height), ivec2(pixel), 0u);
 }
 #else
 void main() {
   uvec2 at = gl_GlobalInvocationID.xy;
   if (at.x >= params.width || at.y >= params.height) return;
-  // Layer k holds sub-sample k + 1 (rows padded to whole tiles, so a work group is one tile of one
-  // layer and every lane agrees on whether it runs).
+  // Layer k holds sub-sample k + 1 of the listed pixels (rows padded to whole tiles; the list is
+  // compacted, so the slots past its end fill whole tiles and every lane of those agrees).
   uint pitch = (params.screen_height + SGB_GBUFFER_GROUP_Y - 1u) / SGB_GBUFFER_GROUP_Y * SGB_GBUFFER_GROUP_Y;
   uint layer = at.y / pitch;
-  uvec2 pixel = uvec2(at.x, at.y - layer * pitch);
-  uint count = imageLoad(aa_tiles, ivec2(pixel / uvec2(SGB_GBUFFER_GROUP_X, SGB_GBUFFER_GROUP_Y))).x;
-  if (layer + 1u >= count) {
-    // Not needed here: later passes skip the tile (lib/antialias.glsl), aa-accumulate ignores it.
+  uvec2 slot = uvec2(at.x, at.y - layer * pitch);
+  uint entry = imageLoad(aa_list, ivec2(slot)).x;
+  if (entry == SGB_AA_NO_PIXEL) {
+    // Not needed here: later passes skip the slot (lib/antialias.glsl), aa-accumulate never reads it.
     imageStore(g_geometric, ivec2(at), vec4(0.0, 0.0, 0.0, uintBitsToFloat(SGB_AA_SKIPPED)));
     return;
   }
+  uvec2 pixel = uvec2(entry & 0xFFFFu, entry >> 16);
   CameraRays c = params.camera;
   uint rotation = (params.flags >> SGB_GBUFFER_FLAG_AA_ROTATION_SHIFT) & 0xFFu;
   uint samples = (params.flags >> SGB_GBUFFER_FLAG_AA_SAMPLES_SHIFT) & 0xFFu;
   vec2 o = sgb_centred_pixel_sample(params.aa_first + (rotation + layer) % samples, samples) - 0.5;
   c.right.w = o.x;
   c.up.w = o.y;
-  shade_pixel(pixel, sgb_camera_direction(c, pixel, params.width, params.screen_height), ivec2(at));
+  shade_pixel(pixel, sgb_camera_direction(c, pixel, params.width, params.screen_height), ivec2(at),
+              (layer * pitch + pixel.y) * params.width + pixel.x + 1u);
 }
 #endif
 

@@ -81,10 +81,9 @@ TEST_F(AntialiasTest, AnEdgesPixelsConvergeToTheirCoveredShare) {
   const FrameResult adaptive = r.render(s);
   ASSERT_TRUE(off.radiance && uniform.radiance && adaptive.radiance && adaptive.aa_samples);
   // The base samples' columns: x + 0.5 + o hits from column `first_hit` on. It and the column
-  // before differ, so their tiles get S.
+  // before differ, so their pixels get S (and no other pixel: a pixel is classified, not its tile).
   const float o = base_pixel_offset(s).x;
   const int first_hit = int(std::ceil(u_edge - 0.5f - o));
-  const uint32_t tile_a = uint32_t(first_hit - 1) / 8, tile_b = uint32_t(first_hit) / 8;
 
   for (uint32_t y = 0; y < h; ++y)
     for (uint32_t x = 0; x < w; ++x) {
@@ -94,8 +93,9 @@ TEST_F(AntialiasTest, AnEdgesPixelsConvergeToTheirCoveredShare) {
       EXPECT_NEAR(off.radiance->at(x, y, 0), x + 0.5f < u_edge ? 0.5f : 0.0f, 1e-6f) << x << ", " << y;
       EXPECT_NEAR(uniform.radiance->at(x, y, 0), expected, 0.5f * 2.0f / 16.0f) << x << ", " << y;
       EXPECT_EQ(uniform.radiance->at(x, y, 0), adaptive.radiance->at(x, y, 0)) << x << ", " << y;
-      // The edge's tiles get S, the others one sample.
-      EXPECT_EQ(adaptive.aa_samples->at(x, y, 0), x / 8 == tile_a || x / 8 == tile_b ? 16.0f : 1.0f) << x << ", " << y;
+      // The edge's two columns get S, the others one sample.
+      EXPECT_EQ(adaptive.aa_samples->at(x, y, 0), int(x) == first_hit - 1 || int(x) == first_hit ? 16.0f : 1.0f)
+          << x << ", " << y;
       EXPECT_EQ(uniform.aa_samples->at(x, y, 0), 16.0f);
     }
   // The edge column's error against the covered share falls with S.
