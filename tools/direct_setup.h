@@ -39,6 +39,7 @@ struct DirectFlags {
   std::string denoise = "on";       // on | off: the indirect light's denoiser (FrameSettings::denoise_iterations)
   uint32_t denoise_iterations = 2;  // its a-trous iterations when on
   std::string denoise_weights = "geometry";  // geometry | luminance (FrameSettings::denoise_luminance)
+  uint32_t denoise_frames = 8;      // accumulations: the frames denoised (FrameSettings::denoise_frames; 0: all)
   uint32_t seed = 1;                // the indirect samples' sequence
 };
 
@@ -119,6 +120,10 @@ inline void add_direct_flags(CLI::App& app, DirectFlags& f) {
                  "guided luminance)")
       ->check(CLI::IsMember({"geometry", "luminance"}))
       ->capture_default_str();
+  app.add_option("--denoise-frames", f.denoise_frames,
+                 "progressive stills: denoise only the first N frames, so that the filter's bias fades as frames "
+                 "accumulate (0: every frame)")
+      ->capture_default_str();
   app.add_flag("--no-background", f.no_background,
                "black where primary rays escape, alpha = the pixel's covered share (to compare with renderers that hide "
                "emitters)");
@@ -185,6 +190,7 @@ inline void apply_direct(const DirectSetup& d, const DirectFlags& f, FrameSettin
   s.aa_indirect_samples = f.aa_indirect_samples;
   s.denoise_iterations = f.denoise == "on" ? f.denoise_iterations : 0u;
   s.denoise_luminance = f.denoise_weights == "luminance";
+  s.denoise_frames = f.denoise_frames;
   s.seed = f.seed;
   s.background = !f.no_background;
   if (!d.direct) return;

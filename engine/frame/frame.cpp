@@ -736,6 +736,7 @@ AccumulatedFrame render_accumulated(FrameRenderer& renderer, const FrameSettings
     s.aa_frame = settings.aa_frame + f;
     s.seed = settings.seed + f;
     s.jitter = true;
+    if (settings.denoise_frames > 0 && f >= settings.denoise_frames) s.denoise_iterations = 0;
     s.read_radiance = true;
     if (out.rendered > 0) {
       s.read_aovs = s.read_direct_aovs = s.read_indirect_aovs = s.read_preview = s.dump_graph = false;
@@ -790,13 +791,13 @@ std::string accumulation_key(const FrameSettings& s) {
   return fmt::format(
       "size {}x{} eye {} target {} up {} yfov {:a} env {:a} x{:a} shading {} cosine {} specular {} shadows {} "
       "traced {:a} samples {} seed {} fallback {} trace_all {} exact {} specular_sampling {} uniform {} deferred {} "
-      "tiles {} aa {} S {} aa_frame {} aa_indirect {} thresholds {:a},{:a},{:a} background {} offset {} denoise {} {}",
+      "tiles {} aa {} S {} aa_frame {} aa_indirect {} thresholds {:a},{:a},{:a} background {} offset {} denoise {} {} {}",
       s.width, s.height, v3(s.camera.eye), v3(s.camera.target), v3(s.camera.up), s.camera.yfov_deg,
       s.env_rotation_deg, s.env_intensity, int(s.shading), uint32_t(s.cosine), opt(s.specular), s.shadows,
       s.traced_shadow_sharpness, s.samples, s.seed, s.fallback, s.trace_all, s.exact_interpolation,
       s.specular_sampling, s.uniform_hemisphere, s.deferred_fallback, s.screen_tiles, int(s.aa), s.pixel_samples,
       s.aa_frame, s.aa_indirect_samples, s.aa_normal_cos, s.aa_plane_distance, s.aa_contrast, s.background, offset,
-      s.denoise_iterations, s.denoise_luminance);
+      s.denoise_iterations, s.denoise_luminance, s.denoise_frames);
 }
 
 }  // namespace sgb

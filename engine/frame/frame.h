@@ -106,6 +106,10 @@ struct FrameSettings {
   // sample's gathered indirect light (0: off); with the variance-guided luminance weight.
   uint32_t denoise_iterations = 0;
   bool denoise_luminance = true;
+  // In an accumulation (render_accumulated), only frames 0 .. denoise_frames - 1 are denoised (0:
+  // every frame): the filter's bias then weighs denoise_frames / N in the mean of N frames and
+  // fades, while the first frames keep its lower noise. By frame index, so any split agrees.
+  uint32_t denoise_frames = 0;
 };
 
 // The base sample's offset from the pixel centre (in pixels) for these settings.

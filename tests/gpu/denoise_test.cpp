@@ -111,6 +111,24 @@ TEST_F(DenoiseTest, FilteredIndirectLightIsNearerTheConvergedOneAndKeepsItsMean)
                                    [](const graph::PassTiming& t) { return t.name == "indirect-denoise-3"; });
     EXPECT_TRUE(timed) << "each iteration has its own timestamp";
   }
+  // In an accumulation only the first denoise_frames frames are filtered: 2 frames with
+  // denoise_frames 1 are the mean of frame 0 filtered and frame 1 not.
+  s.denoise_iterations = 2;
+  s.denoise_luminance = false;
+  s.denoise_frames = 1;
+  s.read_aovs = s.read_indirect_aovs = false;
+  const AccumulatedFrame acc = render_accumulated(r, s, 2);
+  FrameSettings f0 = s, f1 = s;
+  f0.jitter = f1.jitter = true;
+  f1.aa_frame = s.aa_frame + 1;
+  f1.seed = s.seed + 1;
+  f1.denoise_iterations = 0;
+  const FrameResult a = r.render(f0), b = r.render(f1);
+  f1.denoise_iterations = 2;
+  const FrameResult b_filtered = r.render(f1);
+  for (size_t i = 0; i < acc.radiance.texels.size(); ++i)
+    ASSERT_EQ(acc.radiance.texels[i], float((double(a.radiance->texels[i]) + double(b.radiance->texels[i])) / 2.0)) << i;
+  EXPECT_NE(b.radiance->texels, b_filtered.radiance->texels);
   s.denoise_iterations = 7;
   EXPECT_THROW(r.render(s), InputError);
 }
