@@ -1,5 +1,5 @@
 #version 460
-// aa-accumulate: a pixel's sum over the stack's sub-samples its tile got (layout and meaning:
+// aa-accumulate: a pixel's sum over the stack's sub-samples it got (layout and meaning:
 // shared/antialias.h); the last batch divides by the count (the box filter's mean) and stores it.
 #extension GL_GOOGLE_include_directive : require
 

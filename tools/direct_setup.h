@@ -94,7 +94,7 @@ inline void add_direct_flags(CLI::App& app, DirectFlags& f) {
       ->capture_default_str();
   app.add_option("--env-cache", f.env_cache, "cache folder of environment SG fits")->capture_default_str();
   app.add_option("--aa", f.aa,
-                 "antialiasing: adaptive (S sub-samples in the 8x8 tiles whose pixels differ from a neighbour: silhouettes, "
+                 "antialiasing: adaptive (S sub-samples for the pixels that differ from a neighbour: silhouettes, "
                  "creases, shadow edges; 1 elsewhere), uniform (S everywhere) or off (one sample at each pixel's centre)")
       ->check(CLI::IsMember({"off", "uniform", "adaptive"}))
       ->capture_default_str();

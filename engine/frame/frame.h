@@ -34,8 +34,8 @@ namespace sgb {
 enum class Shading { None, Direct, Indirect, Combined };
 
 // Antialiasing (issue 24; passes/antialias_pass.h): none (one sample per pixel), S sub-samples
-// for every pixel, or S for the tiles whose pixels differ from their neighbours (silhouettes,
-// creases, shadow edges) and 1 elsewhere. A pixel's sub-samples are averaged (box filter).
+// for every pixel, or S for the pixels that differ from a neighbour (silhouettes, creases, shadow
+// edges) and 1 elsewhere. A pixel's sub-samples are averaged (box filter).
 enum class Antialiasing { Off, Uniform, Adaptive };
 const char* to_string(Antialiasing aa);
 Antialiasing parse_antialiasing(const std::string& name);  // throws sgb::InputError

@@ -1,6 +1,7 @@
 #pragma once
 // Antialiasing (issue 24; layouts and the method in shaders/shared/antialias.h): "aa-classify"
-// decides per 8x8 tile how many sub-samples its pixels get, "aa-accumulate" averages a pixel's
+// decides per pixel how many sub-samples it gets (and lists those that get S, compacted: aa-scan,
+// aa-scatter), "aa-accumulate" averages a pixel's
 // sub-samples (box filter). The sub-samples themselves are the frame's passes run over a stack of
 // layers (gbuffer-aa, then sun-shadow, sg-direct and the gather with the suffix "-aa"), put
 // together by FrameRenderer::render.
@@ -21,8 +22,8 @@ struct AaClassifyInputs {
 
 struct AaClassifyParams {
   uint32_t width = 0, height = 0;
-  uint32_t samples = 4;    // S: what a tile that needs it gets
-  bool uniform = false;    // every tile gets S (--aa uniform)
+  uint32_t samples = 4;    // S: what a pixel that needs it gets
+  bool uniform = false;    // every pixel gets S (--aa uniform)
   // What counts as a difference between neighbours (shared/antialias.h AaClassifyParams).
   float normal_cos = 0.95f;
   float plane_distance = 0.02f;
@@ -44,7 +45,7 @@ struct AaAccumulateOutputs {
   graph::ImageHandle count;     // (last) R32F: the pixel's sub-sample count
 };
 
-// Adds the stack's layers (sub-samples first_layer + 1 .. first_layer + layers) that each tile
+// Adds the stack's layers (sub-samples first_layer + 1 .. first_layer + layers) that each pixel
 // got to `sum` (the base frame's radiance, or an earlier batch's sum); `last`: divides by the count.
 // `addend` (valid only with `last`): added to the mean with weight `mean_weight` on the mean
 // (the base sample's indirect light, reused: mean direct + it, or it alone).
