@@ -369,9 +369,10 @@ int main(int argc, char** argv) {
       const bool first = job_index == 0;
       settings.dump_graph = first && !dump_graph.empty();
       std::optional<AccumulatedFrame> accumulated;
+      std::string state_path, state_key;  // --resume: where the state goes once the EXR is written
       if (accumulating) {
-        const std::string state_path = job.path + ".accum";
-        const std::string key = fmt::format("{} | version {} | scene {} | environment {} | mode {} | lobes {} | bake {}",
+        state_path = job.path + ".accum";
+        const std::string key = state_key = fmt::format("{} | version {} | scene {} | environment {} | mode {} | lobes {} | bake {}",
                                             accumulation_key(settings), SGB_VERSION, m.source, m.environment_path,
                                             direct ? direct_flags.mode : "gbuffer", direct ? lobes : 0u, bake_path);
         std::optional<AccumulationState> resumed;
@@ -387,7 +388,6 @@ int main(int argc, char** argv) {
         std::signal(SIGTERM, on_interrupt);
         accumulated = render_accumulated(renderer, settings, accumulate, time_budget, resumed ? &*resumed : nullptr,
                                          [] { return g_interrupts.load() > 0; });
-        if (resume) write_accumulation_state(state_path, key, accumulated->state);
         if (g_interrupts.load() > 0)
           fmt::print("render: interrupted after {} frame(s) in all; the image holds them{}\n", accumulated->frames,
                      resume ? " and --resume goes on from them" : "");
@@ -503,6 +503,9 @@ int main(int argc, char** argv) {
       if (stale && sequence_mode)
         fmt::print("render: frame {}: removed {} temporary file(s) left by an interrupted run\n", job.state.frame, stale);
       write_exr(job.path, image, meta, ExrWriteOptions{half, channels});
+      // After the image: should this write fail, the next --resume goes on from the older state,
+      // which is still a prefix of the same frames.
+      if (accumulated && resume) write_accumulation_state(state_path, state_key, accumulated->state);
       if (!job.preview_path.empty()) write_png_srgb8(job.preview_path, settings.width, settings.height, *frame.preview_rgba8);
       ++written;
       for (const graph::PassTiming& t : frame.report.passes) {
