@@ -144,4 +144,4 @@ target_link_libraries(gpu_denoise_test PRIVATE sgb_bake)
 
 # The time-vs-error benchmark's Pareto front and SVG plot (tools/bench_plot.h, header-only).
 sgb_add_test(bench_plot_test unit unit/bench_plot_test.cpp)
-target_include_directories(bench_plot_test PRIVATE ${PROJECT_SOURCE_DIR}/tools)
+target_include_directories(bench_plot_test PRIVATE ${PROJECT_SOURCE_DIR}/tools ${PROJECT_SOURCE_DIR}/engine)

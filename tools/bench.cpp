@@ -24,6 +24,7 @@
 #include <set>
 #include <thread>
 
+#include "bench_peer.h"
 #include "bench_plot.h"
 #include "core/error.h"
 #include "direct_setup.h"
@@ -38,11 +39,8 @@ namespace {
 
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
-struct CurvePoint {
-  uint32_t spp = 0;
-  double time_ms = 0.0, rel_mse = 0.0;  // relMSE on the surfaces: what the equal-error comparison reads
-  double rel_mse_all = 0.0, mean_rel = 0.0, mean_rel_all = 0.0;
-};
+using bench::CurvePoint;
+using bench::PeerCurve;
 
 
 // The reference's time to our error. Only interpolated inside the curve: below its lowest error
@@ -246,82 +244,6 @@ const std::map<std::string, std::string>& factor_colors() {
 }
 
 
-// A peer renderer's time-vs-error curve (bench --peer: tools/scripts/bench_mitsuba.py's CSV), one
-// per value of its `renderer` column, sorted by spp. Its "# size WxH, mode M" line must match the
-// bench's image; its errors must be against a converged box-filtered truth of the same scene.
-struct PeerCurve {
-  std::string name;
-  std::vector<CurvePoint> points;  // time_ms: the median render time
-};
-
-std::vector<PeerCurve> read_peer_curves(const std::string& path, uint32_t width, uint32_t height) {
-  std::ifstream f(path);
-  if (!f) throw InputError(fmt::format("--peer {}: cannot open it (expected tools/scripts/bench_mitsuba.py's CSV)", path));
-  std::vector<PeerCurve> curves;
-  std::vector<std::string> columns;
-  std::string line;
-  bool sized = false;
-  for (int row = 1; std::getline(f, line); ++row) {
-    if (line.empty()) continue;
-    const auto fail = [&](const std::string& what) {
-      return InputError(fmt::format("--peer {}: line {}: {}", path, row, what));
-    };
-    if (line[0] == '#') {
-      uint32_t w = 0, h = 0;
-      char mode[32] = {};
-      if (std::sscanf(line.c_str(), "# size %ux%u, mode %31[a-z]", &w, &h, mode) == 3) {
-        if (w != width || h != height || std::string(mode) != "combined")
-          throw fail(fmt::format("the peer was measured at {}x{}, mode {}, the bench renders {}x{}, mode combined; "
-                                 "measure it at this size (bench_mitsuba.py --width {} --height {})",
-                                 w, h, mode, width, height, width, height));
-        sized = true;
-      }
-      continue;
-    }
-    std::vector<std::string> cells;
-    for (size_t a = 0;;) {
-      const size_t b = line.find(',', a);
-      cells.push_back(line.substr(a, b == std::string::npos ? std::string::npos : b - a));
-      if (b == std::string::npos) break;
-      a = b + 1;
-    }
-    if (columns.empty()) {
-      columns = cells;
-      for (const char* need : {"renderer", "spp", "time_s_median", "relmse_surfaces", "relmse_all"})
-        if (std::find(columns.begin(), columns.end(), need) == columns.end())
-          throw fail(fmt::format("the header has no column '{}' (expected renderer,spp,time_s_min,time_s_median,"
-                                 "relmse_all,relmse_surfaces)", need));
-      continue;
-    }
-    if (cells.size() != columns.size()) throw fail(fmt::format("{} cells where the header names {}", cells.size(), columns.size()));
-    const auto cell = [&](const char* name) {
-      return cells[size_t(std::find(columns.begin(), columns.end(), name) - columns.begin())];
-    };
-    const auto number = [&](const char* name) {
-      char* end = nullptr;
-      const std::string c = cell(name);
-      const double v = std::strtod(c.c_str(), &end);
-      if (c.empty() || *end != '\0' || !std::isfinite(v) || v <= 0.0) throw fail(fmt::format("{} '{}' is not a positive number", name, c));
-      return v;
-    };
-    CurvePoint p;
-    p.spp = uint32_t(number("spp"));
-    p.time_ms = number("time_s_median") * 1e3;
-    p.rel_mse = number("relmse_surfaces");
-    p.rel_mse_all = number("relmse_all");
-    const std::string name = cell("renderer");
-    auto it = std::find_if(curves.begin(), curves.end(), [&](const PeerCurve& c) { return c.name == name; });
-    if (it == curves.end()) it = curves.insert(curves.end(), PeerCurve{name, {}});
-    it->points.push_back(p);
-  }
-  if (!sized)
-    throw InputError(fmt::format("--peer {}: no '# size WxH, mode combined' line, so its image size is unknown; "
-                                 "measure it again with tools/scripts/bench_mitsuba.py", path));
-  if (curves.empty()) throw InputError(fmt::format("--peer {}: no curve points", path));
-  for (PeerCurve& c : curves)
-    std::sort(c.points.begin(), c.points.end(), [](const CurvePoint& a, const CurvePoint& b) { return a.spp < b.spp; });
-  return curves;
-}
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -407,7 +329,7 @@ int main(int argc, char** argv) {
     const SceneManifest& m = loaded.manifest;
     for (const Setting& s : settings) tools::check_direct(s.flags(base), loaded, scene);
     const std::vector<PeerCurve> peers = peer_csv.empty() ? std::vector<PeerCurve>{}
-                                                          : read_peer_curves(peer_csv, width, height);
+                                                          : bench::read_peer_curves(peer_csv, width, height);
     fs::create_directories(out, ec);
     if (ec) throw InputError(fmt::format("--out {}: cannot create the folder: {}", out_dir, ec.message()));
 

@@ -2,6 +2,7 @@
 // a dominated point, points at equal time or equal error, unplottable points), the decade-aligned
 // log axes, and the SVG: well-formed (tags balance, text escaped), every point drawn where the axes
 // put it, the decade ticks at the right pixels for a known range, the front as a step line.
+#include "bench_peer.h"
 #include "bench_plot.h"
 
 #include <gtest/gtest.h>
@@ -10,6 +11,7 @@
 #include <cmath>
 #include <limits>
 #include <regex>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -214,4 +216,45 @@ TEST(BenchPlot, LabelsOfNearbyPointsDoNotOverlap) {
   const size_t far = std::find(names.begin(), names.end(), "far") - names.begin();
   EXPECT_GT(boxes[far].x0, xa.map(200));
   EXPECT_LT(boxes[far].y1, ya.map(0.05));
+}
+
+// bench --peer's CSV (tools/bench_peer.h): curves per renderer sorted by spp, times in ms; a CSV
+// of another size, without its size line, with a bad number or a short row is named, with the line.
+TEST(BenchPeer, ParsesCurvesAndNamesBadInput) {
+  const std::string good =
+      "# size 128x96, mode combined, truth t.exr\n"
+      "renderer,spp,time_s_min,time_s_median,relmse_all,relmse_surfaces\n"
+      "mitsuba,4,0.02,0.03,0.04,0.07\n"
+      "mitsuba,1,0.01,0.015,0.17,0.28\n"
+      "mitsuba+oidn,1,0.04,0.042,0.024,0.036\n";
+  std::istringstream in(good);
+  const std::vector<sgb::bench::PeerCurve> c = sgb::bench::parse_peer_curves(in, "p.csv", 128, 96);
+  ASSERT_EQ(c.size(), 2u);
+  EXPECT_EQ(c[0].name, "mitsuba");
+  ASSERT_EQ(c[0].points.size(), 2u);
+  EXPECT_EQ(c[0].points[0].spp, 1u);
+  EXPECT_DOUBLE_EQ(c[0].points[0].time_ms, 15.0);
+  EXPECT_DOUBLE_EQ(c[0].points[1].rel_mse, 0.07);
+  EXPECT_DOUBLE_EQ(c[0].points[1].rel_mse_all, 0.04);
+  EXPECT_EQ(c[1].name, "mitsuba+oidn");
+
+  const auto message = [](const std::string& text, uint32_t w, uint32_t h) -> std::string {
+    std::istringstream bad(text);
+    try {
+      sgb::bench::parse_peer_curves(bad, "p.csv", w, h);
+    } catch (const sgb::InputError& e) {
+      return e.what();
+    }
+    return "(no error)";
+  };
+  EXPECT_NE(message(good, 256, 192).find("measured at 128x96"), std::string::npos);
+  const std::string body = good.substr(good.find('\n') + 1);
+  EXPECT_NE(message(body, 128, 96).find("no '# size"), std::string::npos);
+  std::string nan = good;
+  nan.replace(nan.find("0.015"), 5, "abc");
+  EXPECT_NE(message(nan, 128, 96).find("line 4: time_s_median 'abc'"), std::string::npos) << message(nan, 128, 96);
+  EXPECT_NE(message(good + "mitsuba,8,0.1\n", 128, 96).find("line 6: 3 cells"), std::string::npos);
+  EXPECT_NE(message("# size 128x96, mode combined\nrenderer,spp\n", 128, 96).find("no column 'time_s_median'"),
+            std::string::npos);
+  EXPECT_NE(message("# size 128x96, mode direct\n", 128, 96).find("mode direct"), std::string::npos);
 }
