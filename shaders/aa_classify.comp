@@ -39,6 +39,7 @@ bool differs(ivec2 a, ivec2 b) {
 }
 
 shared uint tile_needs[SGB_AA_GROUP_X * SGB_AA_GROUP_Y];
+shared uint tile_total;
 
 void main() {
   ivec2 pixel = ivec2(gl_GlobalInvocationID.xy);
@@ -54,12 +55,19 @@ void main() {
   uint self = gl_LocalInvocationIndex;
   tile_needs[self] = needs ? 1u : 0u;
   barrier();
-  // The rank among the tile's listed pixels, in invocation order (deterministic).
-  uint rank = 0u, total = 0u;
-  for (uint i = 0u; i < uint(SGB_AA_GROUP_X * SGB_AA_GROUP_Y); ++i) {
-    rank += i < self ? tile_needs[i] : 0u;
-    total += tile_needs[i];
+  // The ranks among the tile's listed pixels, in invocation order (deterministic): one exclusive
+  // scan by the first invocation (64 steps, where a scan by every invocation costs 64 each).
+  if (self == 0u) {
+    uint sum = 0u;
+    for (uint i = 0u; i < uint(SGB_AA_GROUP_X * SGB_AA_GROUP_Y); ++i) {
+      uint v = tile_needs[i];
+      tile_needs[i] = sum;
+      sum += v;
+    }
+    tile_total = sum;
   }
+  barrier();
+  uint rank = tile_needs[self];
   if (inside) imageStore(out_pixels, pixel, uvec4((needs ? params.samples : 1u) | (rank << 8)));
-  if (self == 0u) imageStore(out_tiles, ivec2(gl_WorkGroupID.xy), uvec4(total));
+  if (self == 0u) imageStore(out_tiles, ivec2(gl_WorkGroupID.xy), uvec4(tile_total));
 }
