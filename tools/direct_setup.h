@@ -35,6 +35,9 @@ struct DirectFlags {
   std::string aa = "adaptive";      // off | uniform | adaptive (FrameSettings::aa)
   uint32_t pixel_samples = 4;       // S: the most sub-samples a pixel gets
   uint32_t aa_indirect_samples = 0; // N_s of each sub-sample (0: the base sample's indirect light)
+  float aa_contrast = FrameSettings{}.aa_contrast;  // aa-classify's thresholds (FrameSettings::aa_*)
+  float aa_normal_cos = FrameSettings{}.aa_normal_cos;
+  float aa_plane_distance = FrameSettings{}.aa_plane_distance;
   bool no_background = false;
   std::string denoise = "on";       // on | off: the indirect light's denoiser (FrameSettings::denoise_iterations)
   uint32_t denoise_iterations = 2;  // its a-trous iterations when on
@@ -105,6 +108,20 @@ inline void add_direct_flags(CLI::App& app, DirectFlags& f) {
                  "indirect samples each antialiasing sub-sample gathers (default 0: the sub-samples shade direct light "
                  "and the pixel keeps its base sample's indirect light)")
       ->check(CLI::Range(0u, 4096u))
+      ->capture_default_str();
+  app.add_option("--aa-contrast", f.aa_contrast,
+                 "adaptive antialiasing: a pixel whose direct light's luminance differs from a neighbour's by more than "
+                 "this share of their mean gets S")
+      ->check(CLI::Range(0.0f, 100.0f))
+      ->capture_default_str();
+  app.add_option("--aa-normal-cos", f.aa_normal_cos,
+                 "adaptive antialiasing: neighbours whose shading normals' cosine is below this differ")
+      ->check(CLI::Range(-1.0f, 1.0f))
+      ->capture_default_str();
+  app.add_option("--aa-plane-distance", f.aa_plane_distance,
+                 "adaptive antialiasing: a neighbour further off the pixel's tangent plane than this share of its depth "
+                 "differs")
+      ->check(CLI::Range(0.0f, 100.0f))
       ->capture_default_str();
   app.add_option("--seed", f.seed, "seed of the indirect samples (the same seed gives the same image)")->capture_default_str();
   app.add_option("--denoise", f.denoise,
@@ -188,6 +205,9 @@ inline void apply_direct(const DirectSetup& d, const DirectFlags& f, FrameSettin
   s.aa = parse_antialiasing(f.aa);
   s.pixel_samples = f.pixel_samples;
   s.aa_indirect_samples = f.aa_indirect_samples;
+  s.aa_contrast = f.aa_contrast;
+  s.aa_normal_cos = f.aa_normal_cos;
+  s.aa_plane_distance = f.aa_plane_distance;
   s.denoise_iterations = f.denoise == "on" ? f.denoise_iterations : 0u;
   s.denoise_luminance = f.denoise_weights == "luminance";
   s.denoise_frames = f.denoise_frames;

@@ -98,7 +98,7 @@ struct FrameSettings {
   // Indirect light of each sub-sample: 0 reuses the base sample's (the sub-samples shade direct
   // light only), N > 0 gathers N samples each.
   uint32_t aa_indirect_samples = 0;
-  float aa_normal_cos = 0.95f, aa_plane_distance = 0.02f, aa_contrast = 0.25f;  // aa-classify's thresholds
+  float aa_normal_cos = 0.95f, aa_plane_distance = 0.02f, aa_contrast = 0.75f;  // aa-classify's thresholds
   bool read_aa_samples = false;    // read each pixel's sub-sample count back (FrameResult::aa_samples)
   bool background = true;          // false: black where primary rays escape, alpha = the covered share
   std::optional<glm::vec2> base_offset;  // set: the base sample's offset from the centre (pixels), whatever aa says (checks)

@@ -27,7 +27,7 @@ struct AaClassifyParams {
   // What counts as a difference between neighbours (shared/antialias.h AaClassifyParams).
   float normal_cos = 0.95f;
   float plane_distance = 0.02f;
-  float contrast = 0.25f;
+  float contrast = 0.75f;
 };
 
 // Which pixels get S sub-samples, and where their sub-samples go in the stack (shared/antialias.h).
