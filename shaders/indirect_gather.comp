@@ -445,7 +445,7 @@ void shade() {
 
 void main() {
   ivec2 pixel = sgb_tile_pixel(uvec2(params.tile_x, params.tile_y), uvec2(SGB_INDIRECT_GROUP_X, SGB_INDIRECT_GROUP_Y));
-  bool skipped = SGB_AA_TILE_SKIPPED(g_geometric, pixel);
+  bool skipped = SGB_AA_SLOT_SKIPPED(g_geometric, pixel);
   // A skipped tile's mask is read by indirect-resolve: no samples queued.
   if (kDeferred && skipped) imageStore(out_mask, pixel, uvec4(0u));
   for (uint once = skipped ? 1u : 0u; once < 1u; ++once) shade();

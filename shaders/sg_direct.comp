@@ -216,6 +216,6 @@ void shade() {
 
 void main() {
   ivec2 pixel = sgb_tile_pixel(uvec2(params.tile_x, params.tile_y), uvec2(SGB_SG_DIRECT_GROUP_X, SGB_SG_DIRECT_GROUP_Y));
-  bool skipped = SGB_AA_TILE_SKIPPED(g_geometric, pixel);
+  bool skipped = SGB_AA_SLOT_SKIPPED(g_geometric, pixel);
   for (uint once = skipped ? 1u : 0u; once < 1u; ++once) shade();
 }

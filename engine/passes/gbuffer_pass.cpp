@@ -26,18 +26,18 @@ uint64_t gbuffer_max_pixels(uint64_t heap_bytes) { return heap_bytes / 4 / kByte
 
 namespace {
 
-// Both variants: `height` rows of images (the screen's, or the stack's), `tiles` bound for gbuffer-aa.
+// Both variants: `height` rows of images (the screen's, or the stack's), `list` (aa-scatter's) bound for gbuffer-aa.
 GBufferOutputs add_pass(Graph& g, const char* name, const GBufferInputs& in, const GBufferParams& p, uint32_t height,
-                        const gpu::GBufferParams& push, ImageHandle tiles_in, uint64_t heap_bytes) {
+                        const gpu::GBufferParams& push, ImageHandle list_in, uint64_t heap_bytes) {
   const uint64_t pixels = uint64_t(p.width) * height;
   if (pixels > gbuffer_max_pixels(heap_bytes))
     throw InputError(fmt::format("image {}x{} ({} pixels{}) is too large for the G-buffer on this device: it needs {:.0f} MiB, "
                                  "more than a quarter of the {:.0f} MiB device memory heap (at most {} pixels); render a "
                                  "smaller image{}",
-                                 p.width, p.height, pixels, tiles_in.valid() ? " in the antialiasing stack" : "",
+                                 p.width, p.height, pixels, list_in.valid() ? " in the antialiasing stack" : "",
                                  double(pixels * kBytesPerPixel) / (1 << 20), double(heap_bytes) / (1 << 20),
-                                 gbuffer_max_pixels(heap_bytes), tiles_in.valid() ? " or give fewer --pixel-samples" : ""));
-  const std::string sfx = tiles_in.valid() ? "-aa" : "";
+                                 gbuffer_max_pixels(heap_bytes), list_in.valid() ? " or give fewer --pixel-samples" : ""));
+  const std::string sfx = list_in.valid() ? "-aa" : "";
   GBufferOutputs out;
   g.add_pass(name, [&](PassBuilder& b) {
     b.read(in.scene.bvh.nodes, Access::SampledRead);
@@ -45,7 +45,7 @@ GBufferOutputs add_pass(Graph& g, const char* name, const GBufferInputs& in, con
     b.read(in.scene.vertices, Access::SampledRead);
     b.read(in.scene.triangles, Access::SampledRead);
     BufferHandle env = b.read(in.env_texels);
-    const ImageHandle tiles = tiles_in.valid() ? b.read(tiles_in) : ImageHandle{};
+    const ImageHandle list = list_in.valid() ? b.read(list_in) : ImageHandle{};
     const ImageDesc attribute{p.width, height, ImageFormat::RGBA32F};
     out.position = b.write(b.create("gbuffer-position" + sfx, attribute));
     out.normal = b.write(b.create("gbuffer-normal" + sfx, attribute));
@@ -66,10 +66,10 @@ GBufferOutputs add_pass(Graph& g, const char* name, const GBufferInputs& in, con
           {SGB_GBUFFER_BINDING_NORMAL, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_GBUFFER_BINDING_GEOMETRIC, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
           {SGB_GBUFFER_BINDING_BARY, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
-          {SGB_GBUFFER_BINDING_AA_TILES, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
+          {SGB_GBUFFER_BINDING_AA_LIST, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE},
       };
-      const bool aa = tiles.valid();
-      // The plain variant declares no tile image: its layout leaves the last binding out.
+      const bool aa = list.valid();
+      // The plain variant declares no list image: its layout leaves the last binding out.
       vk::ComputePipeline& pipeline = ctx.pipeline(aa ? "gbuffer_aa" : "gbuffer",
                                                    std::span(bindings, aa ? std::size(bindings) : std::size(bindings) - 1),
                                                    sizeof(gpu::GBufferParams));
@@ -84,7 +84,7 @@ GBufferOutputs add_pass(Graph& g, const char* name, const GBufferInputs& in, con
           .storage_image(SGB_GBUFFER_BINDING_NORMAL, ctx.view(normal))
           .storage_image(SGB_GBUFFER_BINDING_GEOMETRIC, ctx.view(geometric))
           .storage_image(SGB_GBUFFER_BINDING_BARY, ctx.view(bary));
-      if (aa) writer.storage_image(SGB_GBUFFER_BINDING_AA_TILES, ctx.view(tiles));
+      if (aa) writer.storage_image(SGB_GBUFFER_BINDING_AA_LIST, ctx.view(list));
       ctx.bind(pipeline, writer);
       ctx.push_constants(pipeline, push);
       ctx.dispatch((push.width + SGB_GBUFFER_GROUP_X - 1) / SGB_GBUFFER_GROUP_X,
@@ -112,7 +112,7 @@ GBufferOutputs add_gbuffer_pass(Graph& g, const GBufferInputs& in, const GBuffer
   return add_pass(g, "gbuffer", in, p, p.height, gbuffer_push(in, p, p.pixel_offset), ImageHandle{}, heap_bytes);
 }
 
-GBufferOutputs add_gbuffer_aa_pass(Graph& g, const GBufferInputs& in, const GBufferParams& p, ImageHandle tiles,
+GBufferOutputs add_gbuffer_aa_pass(Graph& g, const GBufferInputs& in, const GBufferParams& p, ImageHandle list,
                                    const GBufferAaParams& aa, uint64_t heap_bytes) {
   if (aa.layers == 0 || aa.first_sample == 0 || aa.samples > 255 || aa.first_sample + aa.layers > aa.samples ||
       aa.pattern_rotation >= aa.samples)
@@ -124,7 +124,7 @@ GBufferOutputs add_gbuffer_aa_pass(Graph& g, const GBufferInputs& in, const GBuf
   push.aa_first = aa.pattern_first;
   push.flags |= ((aa.pattern_rotation + aa.first_sample) << SGB_GBUFFER_FLAG_AA_ROTATION_SHIFT) |
                 (aa.samples << SGB_GBUFFER_FLAG_AA_SAMPLES_SHIFT);
-  return add_pass(g, "gbuffer-aa", in, p, height, push, tiles, heap_bytes);
+  return add_pass(g, "gbuffer-aa", in, p, height, push, list, heap_bytes);
 }
 
 }  // namespace sgb::passes

@@ -40,10 +40,10 @@ uint64_t gbuffer_max_pixels(uint64_t heap_bytes);
 // `heap_bytes`: the size of the device's largest device-local memory heap.
 GBufferOutputs add_gbuffer_pass(graph::Graph& graph, const GBufferInputs& in, const GBufferParams& params, uint64_t heap_bytes);
 
-// "gbuffer-aa": the antialiasing sub-samples first_sample .. first_sample + layers - 1 of every
-// pixel, stacked (shared/antialias.h): images of params.width x layers * aa_layer_pitch(height).
-// A tile's layer is traced when the tile's count in `tiles` (aa-classify's) exceeds its sub-sample
-// index; otherwise marked skipped. Sub-sample i's offset is centred_pixel_sample(pattern_first +
+// "gbuffer-aa": the antialiasing sub-samples first_sample .. first_sample + layers - 1 of the
+// pixels in `list` (aa-scatter's, passes/antialias_pass.h), stacked (shared/antialias.h): images of
+// params.width x layers * aa_layer_pitch(height), entry e at (e mod width, e / width) of each
+// layer; the slots past the list's end are marked skipped. Sub-sample i's offset is centred_pixel_sample(pattern_first +
 // (pattern_rotation + i) mod samples, samples) - 0.5 (core/pixel_samples.h).
 // params.pixel_offset is not used.
 struct GBufferAaParams {
@@ -54,6 +54,6 @@ struct GBufferAaParams {
   uint32_t pattern_rotation = 0;  // the base sample's place in the block
 };
 GBufferOutputs add_gbuffer_aa_pass(graph::Graph& graph, const GBufferInputs& in, const GBufferParams& params,
-                                   graph::ImageHandle tiles, const GBufferAaParams& aa, uint64_t heap_bytes);
+                                   graph::ImageHandle list, const GBufferAaParams& aa, uint64_t heap_bytes);
 
 }  // namespace sgb::passes

@@ -7,7 +7,7 @@
 // lavapipe leaves a loop once no lane is in it, but runs both sides of an if.
 #include "shared/antialias.h"
 
-#define SGB_AA_TILE_SKIPPED(g_geometric, pixel) \
+#define SGB_AA_SLOT_SKIPPED(g_geometric, pixel) \
   (floatBitsToUint(imageLoad(g_geometric, (pixel)).w) == SGB_AA_SKIPPED)
 
 #endif

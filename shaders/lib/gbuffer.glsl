@@ -26,7 +26,7 @@ layout(binding = SGB_GBUFFER_BINDING_GEOMETRIC, rgba32f) uniform writeonly image
 layout(binding = SGB_GBUFFER_BINDING_BARY, rgba32f) uniform writeonly image2D g_bary;
 layout(binding = SGB_GBUFFER_BINDING_RADIANCE, rgba32f) uniform writeonly image2D out_radiance;
 #ifdef SGB_GBUFFER_AA
-layout(binding = SGB_GBUFFER_BINDING_AA_TILES, r32ui) uniform readonly uimage2D aa_list;
+layout(binding = SGB_GBUFFER_BINDING_AA_LIST, r32ui) uniform readonly uimage2D aa_list;
 #endif
 layout(push_constant, std430) uniform Params { GBufferParams params; };
 

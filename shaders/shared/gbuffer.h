@@ -13,7 +13,7 @@
 #define SGB_GBUFFER_BINDING_TRIANGLES 1  // samplerBuffer, BVH triangles
 #define SGB_GBUFFER_BINDING_VERTICES 2   // RGBA32F uniform texel buffer of SceneVertex (2 texels each), read
 #define SGB_GBUFFER_BINDING_INDICES 3    // RGBA32UI uniform texel buffer of SceneTriangle, read
-#define SGB_GBUFFER_BINDING_AA_TILES 4  // gbuffer-aa only: aa-classify's r32ui tile counts, read
+#define SGB_GBUFFER_BINDING_AA_LIST 4   // gbuffer-aa only: aa-scatter's r32ui list of the listed pixels, read
 #define SGB_GBUFFER_BINDING_ENV 5        // storage buffer of RGB float environment texels, read
 #define SGB_GBUFFER_BINDING_RADIANCE 6   // rgba32f storage image, written
 // The G-buffer itself: one rgba32f storage image per attribute, written; each later pass binds

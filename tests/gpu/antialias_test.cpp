@@ -18,27 +18,15 @@
 #include "scene/scene.h"
 #include "scene/manifest.h"
 #include "support/floor_and_wall.h"
+#include "support/frame_fixtures.h"
 
 namespace sgb {
 namespace {
 
 class AntialiasTest : public test::GpuTest {};
 
-EnvironmentMap constant_sky(float value) {
-  EnvironmentMap sky;
-  sky.path = "constant";
-  sky.radiance = ImageF(8, 4, 3);
-  std::fill(sky.radiance.texels.begin(), sky.radiance.texels.end(), value);
-  return sky;
-}
-
-// A sun-like lobe from -x, 50 degrees up (traced: sun-shadow runs) and a broad sky lobe.
-void set_sun_and_sky(FrameRenderer& r) {
-  const gpu::SgLightLobe lobes[] = {
-      {glm::vec4(glm::normalize(glm::vec3(-0.64f, 0.77f, 0.0f)), 3000.0f), glm::vec4(2000.0f, 2000.0f, 2000.0f, 0.0f)},
-      {glm::vec4(0.0f, 1.0f, 0.0f, 2.0f), glm::vec4(0.3f, 0.35f, 0.4f, 0.0f)}};
-  r.set_light_lobes(lobes);
-}
+using test::constant_sky;
+using test::set_sun_and_sky;
 
 double mean_abs_difference(const ImageF& a, const ImageF& b) {
   double sum = 0.0;
@@ -154,16 +142,8 @@ TEST_F(AntialiasTest, TheStacksSubSampleIsTheFrameAtItsOffset) {
 TEST_F(AntialiasTest, AdaptiveGivesTheUniformPixelsWhereItSpendsSamples) {
   const Scene scene = floor_and_wall();
   FrameRenderer r(*context);
-  bake::BakeSettings bs;
-  bs.maps.resolution = 16;
-  bs.terms = 16;
-  const bake::BakeOutputs baked = bake::run_bake(scene, nullptr, bs);
   r.set_environment(constant_sky(0.2f));
-  r.set_scene(scene);
-  r.set_visibility(baked.visibility.resolution, baked.visibility.terms, baked.visibility.mean, baked.visibility.eigenvectors,
-                   baked.visibility.coefficients);
-  r.set_distance_maps(baked.parameters.map_resolution, baked.terms, baked.parameters.distance_scale, baked.mean,
-                      baked.eigenvectors, baked.coefficients);
+  test::bake_into(r, scene, 16, 16);
   set_sun_and_sky(r);
   for (const uint32_t layer_samples : {0u, 2u}) {
     SCOPED_TRACE(layer_samples ? "the sub-samples gather" : "the sub-samples reuse the base's indirect light");

@@ -14,19 +14,12 @@
 #include "image/environment_map.h"
 #include "scene/scene.h"
 #include "support/floor_and_wall.h"
+#include "support/frame_fixtures.h"
 
 namespace sgb {
 namespace {
 
 class DenoiseTest : public test::GpuTest {};
-
-EnvironmentMap constant_sky(float value) {
-  EnvironmentMap sky;
-  sky.path = "constant";
-  sky.radiance = ImageF(8, 4, 3);
-  std::fill(sky.radiance.texels.begin(), sky.radiance.texels.end(), value);
-  return sky;
-}
 
 struct Layers {
   double rel_mse = 0.0;  // of the indirect layer against the converged one, on geometry
@@ -55,20 +48,9 @@ Layers compare_indirect(const FrameResult& test, const FrameResult& truth) {
 TEST_F(DenoiseTest, FilteredIndirectLightIsNearerTheConvergedOneAndKeepsItsMean) {
   const Scene scene = floor_and_wall();
   FrameRenderer r(*context);
-  bake::BakeSettings bs;
-  bs.maps.resolution = 16;
-  bs.terms = 16;
-  const bake::BakeOutputs baked = bake::run_bake(scene, nullptr, bs);
-  r.set_environment(constant_sky(0.2f));
-  r.set_scene(scene);
-  r.set_visibility(baked.visibility.resolution, baked.visibility.terms, baked.visibility.mean, baked.visibility.eigenvectors,
-                   baked.visibility.coefficients);
-  r.set_distance_maps(baked.parameters.map_resolution, baked.terms, baked.parameters.distance_scale, baked.mean,
-                      baked.eigenvectors, baked.coefficients);
-  const gpu::SgLightLobe lobes[] = {
-      {glm::vec4(glm::normalize(glm::vec3(-0.64f, 0.77f, 0.0f)), 3000.0f), glm::vec4(2000.0f, 2000.0f, 2000.0f, 0.0f)},
-      {glm::vec4(0.0f, 1.0f, 0.0f, 2.0f), glm::vec4(0.3f, 0.35f, 0.4f, 0.0f)}};
-  r.set_light_lobes(lobes);
+  r.set_environment(test::constant_sky(0.2f));
+  test::bake_into(r, scene, 16, 16);
+  test::set_sun_and_sky(r);
   FrameSettings s;
   s.width = 64;
   s.height = 48;

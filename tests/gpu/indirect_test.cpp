@@ -13,6 +13,7 @@
 #include "passes/screen_tiles.h"
 #include "gpu/gpu_test_support.h"
 #include "support/floor_and_wall.h"
+#include "support/frame_fixtures.h"
 
 namespace sgb {
 namespace {
@@ -27,21 +28,9 @@ bool ran_pass(const FrameResult& f, const std::string& name) {
 // environment and one sun-like lobe from the -x side, 50 degrees up (it lights the wall's face and
 // the floor).
 void prepare(FrameRenderer& r, const Scene& scene, uint32_t resolution, uint32_t terms) {
-  bake::BakeSettings bs;
-  bs.maps.resolution = resolution;
-  bs.terms = terms;
-  const bake::BakeOutputs baked = bake::run_bake(scene, nullptr, bs);
-  EnvironmentMap env;
-  env.path = "black";
-  env.radiance = ImageF(8, 4, 3);
-  r.set_environment(env);
-  r.set_scene(scene);
-  r.set_visibility(baked.visibility.resolution, baked.visibility.terms, baked.visibility.mean, baked.visibility.eigenvectors,
-                   baked.visibility.coefficients);
-  r.set_distance_maps(baked.parameters.map_resolution, baked.terms, baked.parameters.distance_scale, baked.mean,
-                      baked.eigenvectors, baked.coefficients);
-  const gpu::SgLightLobe sun{glm::vec4(glm::normalize(glm::vec3(-0.64f, 0.77f, 0.0f)), 3000.0f),
-                             glm::vec4(2000.0f, 2000.0f, 2000.0f, 0.0f)};
+  r.set_environment(test::constant_sky(0.0f));
+  test::bake_into(r, scene, resolution, terms);
+  const gpu::SgLightLobe sun = test::sun_lobe();
   r.set_light_lobes(std::span(&sun, 1));
 }
 
@@ -52,11 +41,7 @@ TEST_F(IndirectTest, ScreenTilesChangeNoPixel) {
   const Scene scene = floor_and_wall();
   FrameRenderer r(*context);
   prepare(r, scene, 16, 16);
-  EnvironmentMap sky;  // not black, so that the background's outputs are seen
-  sky.path = "grey";
-  sky.radiance = ImageF(8, 4, 3);
-  std::fill(sky.radiance.texels.begin(), sky.radiance.texels.end(), 0.5f);
-  r.set_environment(sky);
+  r.set_environment(test::constant_sky(0.5f));  // not black, so that the background's outputs are seen
 
   FrameSettings s;
   s.width = 64;
